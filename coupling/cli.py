@@ -1,0 +1,154 @@
+"""The ``sphfsi`` command line.
+
+    sphfsi cases                          list the cases, one line each
+    sphfsi params CASE                    the case's parameters: default, unit, allowed values
+    sphfsi run CASE [--set k=v ...] [--out DIR] [--smoke]
+    sphfsi validate [CASE ...] [--smoke] [--report docs/validation.md]
+
+Works under ``mpirun -n N sphfsi run ...`` (rank 0 writes the outputs). Parameter errors
+exit with status 2 and one clear line before any work.
+"""
+
+from __future__ import annotations
+
+import argparse
+import logging
+import os
+import sys
+from pathlib import Path
+
+__all__ = ["main"]
+
+log = logging.getLogger("sphfsi")
+
+
+def _parse_sets(items: list[str]) -> dict[str, str]:
+    out: dict[str, str] = {}
+    for it in items:
+        if "=" not in it:
+            raise ValueError(f"--set expects name=value, got {it!r}")
+        k, v = it.split("=", 1)
+        k = k.strip()
+        if not k:
+            raise ValueError(f"--set expects name=value, got {it!r}")
+        out[k] = v.strip()
+    return out
+
+
+def _setup_logging(verbose: bool) -> None:
+    from coupling.rundir import mpi_rank
+
+    level = logging.DEBUG if verbose else logging.INFO
+    if mpi_rank() != 0:
+        level = logging.WARNING
+    logging.basicConfig(level=level, format="%(asctime)s %(levelname)s %(name)s: %(message)s", datefmt="%H:%M:%S")
+
+
+def _cmd_cases(args: argparse.Namespace) -> int:
+    from coupling.registry import all_cases
+
+    cases = all_cases()
+    w = max((len(n) for n in cases), default=4)
+    for name, c in cases.items():
+        print(f"{name:<{w}}  {c.summary}")
+    return 0
+
+
+def _cmd_params(args: argparse.Namespace) -> int:
+    from coupling.params import describe
+    from coupling.registry import get_case
+
+    case = get_case(args.case)
+    rows = describe(case.parameters)
+    print(f"{case.name}: {case.summary}")
+    for r in rows:
+        print(f"  {r['name']:<20} = {r['default']!s:<14} [{r['unit']}]  {r['doc']}" + (f"  ({r['allowed']})" if r["allowed"] else ""))
+    return 0
+
+
+def _cmd_run(args: argparse.Namespace) -> int:
+    from coupling.registry import run_case
+
+    overrides = _parse_sets(args.set or [])
+    summary = run_case(
+        args.case,
+        overrides,
+        args.out,
+        smoke=args.smoke,
+        progress=not args.no_progress,
+    )
+    from coupling.rundir import mpi_rank
+
+    if mpi_rank() == 0:
+        failed = [c for c in summary["checks"] if not c["passed"]]
+        print(f"run directory: {summary['run_dir']}")
+        print(
+            f"wall time {summary['wall_time_s']:.1f} s, {summary['n_steps']} steps, "
+            f"{summary['particle_steps_per_s']:.3g} particle-steps/s"
+        )
+        for c in summary["checks"]:
+            mark = "PASS" if c["passed"] else "FAIL"
+            print(f"  [{mark}] {c['name']} = {c['value']:.4g} (limit {c['op']} {c['limit']:.4g})")
+        if failed and args.strict:
+            return 1
+    return 0
+
+
+def _cmd_validate(args: argparse.Namespace) -> int:
+    from coupling.validate import validate
+
+    ok = validate(args.cases or None, smoke=args.smoke, report=Path(args.report), out_root=Path(args.out))
+    return 0 if ok or not args.strict else 1
+
+
+def _build_parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(prog="sphfsi", description="SPH–FEM fluid–structure interaction")
+    p.add_argument("-v", "--verbose", action="store_true", help="debug logging")
+    sub = p.add_subparsers(dest="command", required=True)
+
+    s = sub.add_parser("cases", help="list the cases")
+    s.set_defaults(func=_cmd_cases)
+
+    s = sub.add_parser("params", help="show a case's parameters")
+    s.add_argument("case")
+    s.set_defaults(func=_cmd_params)
+
+    s = sub.add_parser("run", help="run a case")
+    s.add_argument("case")
+    s.add_argument("--set", action="append", metavar="NAME=VALUE", help="override a parameter (repeatable)")
+    s.add_argument("--out", default=None, help="run directory (default runs/CASE)")
+    s.add_argument("--smoke", action="store_true", help="use the case's coarse CI-size preset")
+    s.add_argument("--no-progress", action="store_true", help="no progress bar / log lines")
+    s.add_argument("--strict", action="store_true", help="exit 1 when a check fails")
+    s.set_defaults(func=_cmd_run)
+
+    s = sub.add_parser("validate", help="run the validation suite and write the report")
+    s.add_argument("cases", nargs="*")
+    s.add_argument("--smoke", action="store_true", help="coarse presets (quick check of the machinery)")
+    s.add_argument("--report", default="docs/validation.md")
+    s.add_argument("--out", default="runs/validation")
+    s.add_argument("--strict", action="store_true", help="exit 1 when a check fails")
+    s.set_defaults(func=_cmd_validate)
+    return p
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Entry point of the ``sphfsi`` console script."""
+    args = _build_parser().parse_args(argv)
+    _setup_logging(args.verbose)
+    os.environ.setdefault("PYTHONUNBUFFERED", "1")
+    try:
+        return int(args.func(args) or 0)
+    except ValueError as e:
+        # Parameter and input errors: one clear line, no traceback (-v shows it).
+        if args.verbose:
+            raise
+        print(f"sphfsi: error: {e}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print("sphfsi: interrupted", file=sys.stderr)
+        return 130
+
+
+if __name__ == "__main__":  # pragma: no cover
+    sys.exit(main())

@@ -1,0 +1,1 @@
+"""sphfsi package."""
