@@ -41,7 +41,11 @@ def _setup_logging(verbose: bool) -> None:
     level = logging.DEBUG if verbose else logging.INFO
     if mpi_rank() != 0:
         level = logging.WARNING
-    logging.basicConfig(level=level, format="%(asctime)s %(levelname)s %(name)s: %(message)s", datefmt="%H:%M:%S")
+    # Our packages log at INFO; third-party libraries (FFCx's compiler chatter) at WARNING.
+    logging.basicConfig(level=logging.WARNING, format="%(asctime)s %(levelname)s %(name)s: %(message)s",
+                        datefmt="%H:%M:%S")
+    for name in ("sphfsi", "structures", "coupling", "cases"):
+        logging.getLogger(name).setLevel(level)
 
 
 def _cmd_cases(args: argparse.Namespace) -> int:

@@ -1,0 +1,215 @@
+"""2D dam break of Martin & Moyce (1952): a square column collapsing along a dry bed.
+
+A water column of width ``a`` and height ``n2 a`` stands against the back wall (x = 0) of a
+tank ``tank_length`` long and ``tank_height`` high, and is released at t = 0. Judged against
+the experiment (EXP, Martin & Moyce 1952, Phil. Trans. R. Soc. A 244:312,
+doi:10.1098/rsta.1952.0006): the surge front Z/a against T = t sqrt(2 g/a) (n2 = 2 tables)
+and the residual column height at the back wall eta = H/(n2 a) against tau = t sqrt(g/a).
+
+Deviations: the experiment's gate takes a finite time to open, so the measured front lags
+simulations (SPH, VOF, shallow water) that release the column instantly. The front is judged
+after fitting that lag (a time shift dT of the experiment, reported as ``front_lag_T`` and
+limited to 0.5 in T); the unshifted RMS error is reported too. The same case with a = 1 m, n2 = 2,
+tank_length = 4 m, tank_height = 3 m is DualSPHysics' 2D dam-break yardstick (bench/).
+
+Sequence: Parameters → Geometry → Fluid → Run → Post-process.
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+import sphfsi
+from coupling.params import param
+from coupling.registry import Case, check
+from sphfsi.io import ParticleWriter
+
+log = logging.getLogger(__name__)
+HERE = Path(__file__).parent
+REF = HERE / "reference"
+
+
+# 1. Parameters --------------------------------------------------------------------------
+@dataclass(frozen=True)
+class Parameters:
+    """Martin & Moyce square column (n2 = 2, a = 2.25 in); SI units."""
+
+    a: float = param(0.05715, "m", "column width a", positive=True)
+    n2: float = param(2.0, "-", "column height / a", bounds=(0.25, 10.0))
+    tank_length: float = param(0.6, "m", "tank length (back wall at x = 0)", positive=True)
+    tank_height: float = param(0.2, "m", "tank wall height", positive=True)
+    dx: float | None = param(None, "m", "particle spacing; a/40 when none", positive=True,
+                             optional=True)
+    t_end: float = param(0.3, "s", "simulated time", positive=True)
+    c0: float | None = param(None, "m/s", "sound speed; 10 sqrt(2 g n2 a) when none",
+                             positive=True, optional=True)
+    h_factor: float = param(1.5, "-", "smoothing length h / dx", bounds=(1.0, 3.0))
+    kernel: str = param("wendland", "-", "SPH kernel", choices=("wendland", "cubic"))
+    density_diffusion: str = param("fourtakas", "-", "delta-SPH density diffusion",
+                                   choices=("molteni", "fourtakas", "none"))
+    alpha: float = param(0.02, "-", "artificial viscosity coefficient", bounds=(0.0, 1.0))
+    slip: str = param("free-slip", "-", "wall condition", choices=("no-slip", "free-slip"))
+    g: float = param(9.81, "m/s^2", "gravity", positive=True)
+    rho0: float = param(1000.0, "kg/m^3", "water density", positive=True)
+    probe_every: float = param(0.002, "s", "time-series interval", positive=True)
+    output_every: float = param(0.0, "s", "particle output interval (0: none)", bounds=(0.0, None))
+
+    @property
+    def spacing(self) -> float:
+        return self.dx if self.dx is not None else self.a / 40.0
+
+    def validate(self) -> None:
+        if self.spacing > self.a / 8:
+            raise ValueError(f"dx = {self.spacing} m must be <= a/8 = {self.a / 8} m")
+        if self.tank_length < 2 * self.a:
+            raise ValueError(f"tank_length = {self.tank_length} m must be >= 2 a = {2 * self.a} m")
+        if self.tank_height < self.n2 * self.a:
+            raise ValueError(f"tank_height = {self.tank_height} m must be >= n2 a = "
+                             f"{self.n2 * self.a} m")
+
+
+# 2. Geometry and 3. Fluid ---------------------------------------------------------------
+def build(p: Parameters) -> sphfsi.Simulation:
+    """Column at rest in hydrostatic balance; the tank walls are one fixed set 'tank'."""
+    dx = p.spacing
+    H = p.n2 * p.a
+    c0 = p.c0 if p.c0 is not None else 10.0 * math.sqrt(2.0 * p.g * H)
+    cfg = sphfsi.SPHConfig(dim=2, dx=dx, c0=c0, rho0=p.rho0, h_factor=p.h_factor,
+                           gravity=(0.0, -p.g), kernel=p.kernel, slip=p.slip,
+                           density_diffusion=p.density_diffusion, alpha=p.alpha)
+    fluid = sphfsi.lattice_box([0.0, 0.0], [p.a, H], dx)
+    rho = sphfsi.hydrostatic_density(H - fluid[:, 1], rho0=p.rho0, c0=c0, g=p.g)
+    sim = sphfsi.Simulation(cfg, fluid, density=rho)
+    sim.add_wall("tank", sphfsi.box_walls([0.0, 0.0], [p.tank_length, p.tank_height], dx,
+                                          cfg.wall_layers))
+    return sim
+
+
+def _read_ref(name: str) -> np.ndarray:
+    return np.genfromtxt(REF / name, delimiter=",", skip_header=1, names=True)
+
+
+# 4. Run ---------------------------------------------------------------------------------
+def run(p: Parameters, out) -> dict:
+    sim = build(p)
+    ts = out.timeseries(["t_s", "front_x_m", "column_h_m"])
+    prog = out.progress(p.t_end)
+    writer = (ParticleWriter(out.file("particles"), every=p.output_every, enabled=out.is_root)
+              if p.output_every > 0 else None)
+    rows = []
+    t_next = 0.0
+    dx = p.spacing
+    while True:
+        if sim.t >= t_next - 1e-12:
+            row = (sim.t, sphfsi.surge_front(sim),
+                   sphfsi.water_height(sim, dx / 2, method="particles", band=dx))
+            ts.write(*row)
+            rows.append(row)
+            t_next += p.probe_every
+        if writer is not None:
+            writer.maybe_write(sim)
+        if sim.t >= p.t_end - 1e-12:
+            break
+        dt = sim.step(min(sim.stable_dt(), p.t_end - sim.t))
+        prog.update(sim.t, dt, sim.n_steps)
+    prog.close()
+    if writer is not None:
+        writer.close()
+    metrics = compare(np.array(rows), p)
+    metrics["c0_m_s"] = sim.config.c0
+    checks = []
+    if "front_rms_err" in metrics:
+        checks.append(check("front_rms_err_aligned", metrics["front_rms_err_aligned"], 0.1,
+                            note="RMS of Z/a - Z_exp/a over the M&M table (T <= T_end), "
+                                 "after the best lag"))
+        checks.append(check("front_lag_T", metrics["front_lag_T"], 0.5,
+                            note="lag of the experiment's front behind the simulation, in T"))
+    if "column_rms_err" in metrics:
+        checks.append(check("column_rms_err", metrics["column_rms_err"], 0.05,
+                            note="RMS of eta - eta_exp over the M&M table (tau <= tau_end)"))
+    return {"n_steps": sim.n_steps, "n_fluid_particles": sim.n_fluid,
+            "n_wall_particles": sim.n_wall, "metrics": metrics, "checks": checks}
+
+
+# 5. Post-process ------------------------------------------------------------------------
+def compare(rows: np.ndarray, p: Parameters) -> dict:
+    """RMS/max errors of the nondimensional front and column height against the tables."""
+    t, front, col = rows[:, 0], rows[:, 1], rows[:, 2]
+    T = t * math.sqrt(2 * p.g / p.a)
+    tau = t * math.sqrt(p.g / p.a)
+    m: dict[str, float] = {}
+    if abs(p.n2 - 2.0) > 1e-9:
+        return m  # the tables are for n2 = 2
+    fr = _read_ref("martin_moyce1952_surge_front_table.csv")
+    sel = fr["T"] <= T[-1]
+    if np.count_nonzero(sel) >= 2:
+        err = np.interp(fr["T"][sel], T, front / p.a) - fr["Z_over_a"][sel]
+        m["front_rms_err"] = float(np.sqrt(np.mean(err**2)))
+        m["front_max_err"] = float(np.abs(err).max())
+        # the experiment's front lags (gate opening): fit the lag dT >= 0 that aligns the
+        # curves, Z_sim(T - dT) ~ Z_exp(T), and judge the aligned RMS and the lag itself
+        lags = np.linspace(0.0, 1.0, 201)
+        rms = [np.sqrt(np.mean((np.interp(fr["T"][sel] - lag, T, front / p.a)
+                                - fr["Z_over_a"][sel]) ** 2)) for lag in lags]
+        k = int(np.argmin(rms))
+        m["front_lag_T"] = float(lags[k])
+        m["front_rms_err_aligned"] = float(rms[k])
+    ch = _read_ref("martin_moyce1952_column_height_table.csv")
+    sel = ch["tau"] <= tau[-1]
+    if np.count_nonzero(sel) >= 2:
+        err = np.interp(ch["tau"][sel], tau, col / (p.n2 * p.a)) - ch["H_over_n2a"][sel]
+        m["column_rms_err"] = float(np.sqrt(np.mean(err**2)))
+        m["column_max_err"] = float(np.abs(err).max())
+    return m
+
+
+def plot(out_dir: Path) -> list[Path]:
+    import json
+
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    cfg = json.loads((out_dir / "config.json").read_text())["parameters"]
+    a, g, n2 = cfg["a"], cfg["g"], cfg["n2"]
+    d = np.genfromtxt(out_dir / "timeseries.csv", delimiter=",", names=True)
+    fr = _read_ref("martin_moyce1952_surge_front_table.csv")
+    f3 = _read_ref("martin_moyce1952_fig3_surge_a2.25in.csv")
+    ch = _read_ref("martin_moyce1952_column_height_table.csv")
+    fig, ax = plt.subplots(1, 2, figsize=(10, 4))
+    ax[0].plot(d["t_s"] * math.sqrt(2 * g / a), d["front_x_m"] / a, "-", label="sphfsi")
+    ax[0].plot(fr["T"], fr["Z_over_a"], "ko", label="Martin & Moyce 1952, table (EXP)")
+    ax[0].plot(f3["T"], f3["Z_over_a"], "k^", mfc="none", label="M&M Fig. 3, a = 2.25 in (EXP)")
+    ax[0].set_xlim(0, d["t_s"][-1] * math.sqrt(2 * g / a))
+    ax[0].set_ylim(0, max(d["front_x_m"] / a) * 1.1)
+    ax[0].set_xlabel(r"$T = t\sqrt{2g/a}$")
+    ax[0].set_ylabel(r"$Z/a$")
+    ax[0].legend()
+    ax[1].plot(d["t_s"] * math.sqrt(g / a), d["column_h_m"] / (n2 * a), "-", label="sphfsi")
+    ax[1].plot(ch["tau"], ch["H_over_n2a"], "ko", label="Martin & Moyce 1952 (EXP)")
+    ax[1].set_xlim(0, d["t_s"][-1] * math.sqrt(g / a))
+    ax[1].set_xlabel(r"$\tau = t\sqrt{g/a}$")
+    ax[1].set_ylabel(r"$\eta = H/(n^2 a)$")
+    ax[1].legend()
+    fig.tight_layout()
+    path = out_dir / "dam_break_2d.png"
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+    return [path]
+
+
+CASE = Case(
+    name="dam-break-2d",
+    summary="Martin & Moyce 1952 collapsing square column: surge front and column height",
+    parameters=Parameters,
+    run=run,
+    plot=plot,
+    smoke={"dx": 0.05715 / 20, "t_end": 0.15},
+    validation={"dx": 0.05715 / 80, "t_end": 0.3},
+)

@@ -1,0 +1,257 @@
+"""Hydrostatic water column on an elastic plate (Fourey et al. 2017; Khayyer et al. 2018).
+
+A water column (width ``L``, height ``H``) stands on an aluminium plate of span ``L`` and
+thickness ``h_s``, clamped at both ends, between two rigid side walls. At t = 0 the water is
+in hydrostatic balance and the plate undeformed; its weight and the water's load make the
+plate oscillate about its static deflection. Judged: the mean mid-span deflection against
+the static reference computed from the parameters.
+
+Static reference. Euler–Bernoulli for a clamped–clamped strip in plane strain:
+``w_EB = q L⁴ / (384 D)``, ``q = ρ g H + ρ_s g h_s``, ``D = E h_s³ / (12 (1 − ν²))``.
+A 2D continuum also shears: for L/h_s = 20 the Timoshenko term ``q L² / (8 κ G h_s)``
+(κ = 5/6, G = E / (2(1 + ν))) adds 3.6 % — the dolfinx static solution of this plate
+(P2 quadrilaterals, converged) lies 0.7 % from ``w_T = w_EB + q L²/(8 κ G h_s)`` and 3.0 %
+from ``w_EB``. The case therefore judges the coupled mean against ``w_T`` and the solid's own
+static solution, and reports the deviation from ``w_EB`` as a metric.
+
+Sequence: Parameters → Geometry → Fluid → Structure → Coupling → Run → Post-process.
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from coupling.fsi import CouplingParameters, coupled_simulation
+from coupling.params import param
+from coupling.registry import Case, check
+
+log = logging.getLogger(__name__)
+HERE = Path(__file__).parent
+
+
+# 1. Parameters --------------------------------------------------------------------------
+@dataclass(frozen=True)
+class Parameters(CouplingParameters):
+    """Hydrostatic plate; defaults are the benchmark's."""
+
+    scheme: str = param(
+        "serial-implicit", "-", "coupling scheme (explicit staggering is unstable here: added mass)",
+        choices=("explicit", "serial-implicit", "parallel-implicit"),
+    )
+    H: float = param(2.0, "m", "water column height", positive=True)
+    L: float = param(1.0, "m", "plate span = water column width", positive=True)
+    h_s: float = param(0.05, "m", "plate thickness", positive=True)
+    E: float = param(67.5e9, "Pa", "plate Young's modulus", positive=True)
+    nu: float = param(0.34, "-", "plate Poisson ratio", bounds=(0.0, 0.499))
+    rho_s: float = param(2700.0, "kg/m^3", "plate density", positive=True)
+    rho: float = param(1000.0, "kg/m^3", "water density", positive=True)
+    g: float = param(9.81, "m/s^2", "gravity", bounds=(0.0, 100.0))
+    dx: float = param(0.02, "m", "particle spacing", positive=True)
+    h_factor: float = param(1.3, "-", "smoothing length h / dx", bounds=(1.0, 3.0))
+    c0: float | None = param(
+        None, "m/s", "numerical sound speed; 10 sqrt(g H) when none", positive=True, optional=True
+    )
+    density_diffusion: str = param(
+        "fourtakas", "-", "delta-SPH density diffusion", choices=("molteni", "fourtakas", "none")
+    )
+    mesh_size: float | None = param(
+        None, "m", "solid element size; h_s / 4 when none", positive=True, optional=True
+    )
+    degree: int = param(2, "-", "Lagrange degree of the solid", choices=(1, 2))
+    material: str = param("linear", "-", "solid material law", choices=("linear", "svk", "neo-hookean"))
+    rho_inf: float = param(1.0, "-", "generalised-alpha spectral radius", bounds=(0.0, 1.0))
+    t_end: float = param(0.1, "s", "simulated time", positive=True)
+    average_from: float = param(
+        0.5, "-", "mean deflection over t in [average_from t_end, t_end]", bounds=(0.0, 0.95)
+    )
+
+    def validate(self) -> None:
+        if self.dx > self.h_s:
+            raise ValueError(
+                f"dx = {self.dx} m must not exceed the plate thickness h_s = {self.h_s} m "
+                "(the plate must hold at least one layer of wall particles)"
+            )
+        if self.dx > min(self.L, self.H) / 4:
+            raise ValueError(f"dx = {self.dx} m is too coarse for L = {self.L}, H = {self.H} m (need dx <= min(L, H)/4)")
+        if self.mesh_size is not None and self.mesh_size > self.h_s:
+            raise ValueError(f"mesh_size = {self.mesh_size} m must not exceed h_s = {self.h_s} m")
+
+
+def static_references(p: Parameters) -> dict[str, float]:
+    """w_EB and w_T (m, positive downward) computed from the parameters (see module doc)."""
+    q = p.rho * p.g * p.H + p.rho_s * p.g * p.h_s
+    D = p.E * p.h_s**3 / (12.0 * (1.0 - p.nu**2))
+    w_eb = q * p.L**4 / (384.0 * D)
+    G = p.E / (2.0 * (1.0 + p.nu))
+    w_t = w_eb + q * p.L**2 / (8.0 * (5.0 / 6.0) * G * p.h_s)
+    return {"q_Pa": q, "D_Nm": D, "w_EB_m": w_eb, "w_T_m": w_t}
+
+
+# 2. Geometry ----------------------------------------------------------------------------
+def geometry(p: Parameters, n_layers: int):
+    """Fluid lattice, side-wall particles and plate wall particles (m)."""
+    from sphfsi.geometry import lattice_box
+
+    dx = p.dx
+    fluid = lattice_box([0.0, 0.0], [p.L, p.H], dx)
+    depth = n_layers * dx
+    top = p.H + 2 * dx
+    left = lattice_box([-depth, -depth], [0.0, top], dx)
+    right = lattice_box([p.L, -depth], [p.L + depth, top], dx)
+    # Plate wall particles fill the plate from its wetted top down to one kernel support
+    # (or its whole thickness when thinner): they are material points of the solid.
+    n_in = max(1, min(n_layers, int(math.floor(p.h_s / dx + 1e-9))))
+    plate = lattice_box([0.0, -n_in * dx], [p.L, 0.0], dx)
+    return fluid, np.vstack([left, right]), plate
+
+
+# 3.-6. Fluid, structure, coupling, run ----------------------------------------------------
+def run(p: Parameters, out) -> dict:
+    import sphfsi
+    from sphfsi.geometry import hydrostatic_density
+    from structures import Clamped, GeneralizedAlpha, PointEvaluator, Solid, materials, meshes
+
+    c0 = p.c0 if p.c0 is not None else 10.0 * math.sqrt(p.g * p.H)
+    cfg = sphfsi.SPHConfig(dim=2, dx=p.dx, c0=c0, rho0=p.rho, h_factor=p.h_factor,
+                           gravity=(0.0, -p.g), density_diffusion=p.density_diffusion)
+    fluid_x, walls_x, plate_x = geometry(p, cfg.wall_layers)
+    rho = hydrostatic_density(p.H - fluid_x[:, 1], rho0=p.rho, c0=c0, g=p.g)
+    sim = sphfsi.Simulation(cfg, fluid_x, density=rho)
+    sim.add_wall("tank", walls_x)
+    sim.add_wall("plate", plate_x, kind="driven")
+
+    mesh_size = p.mesh_size if p.mesh_size is not None else p.h_s / 4
+    sm = meshes.clamped_plate(p.L, p.h_s, mesh_size, origin=(0.0, -p.h_s), cell="quadrilateral")
+    make = {"linear": materials.linear_elastic, "svk": materials.st_venant_kirchhoff,
+            "neo-hookean": materials.neo_hookean}[p.material]
+    mat = make(p.rho_s, p.E, p.nu)
+    solid = Solid(sm, mat, degree=p.degree, integrator=GeneralizedAlpha(rho_inf=p.rho_inf),
+                  bcs=[Clamped("clamped")], gravity=(0.0, -p.g))
+    ev = PointEvaluator(solid, plate_x)
+    mid = PointEvaluator(solid, np.array([[0.5 * p.L, -0.5 * p.h_s]]))
+
+    refs = static_references(p)
+    w_fe = _static_fe_deflection(p, sm, mat)
+
+    coupled = coupled_simulation(sim, "plate", solid, ev, p, out.path if out.is_root else None)
+    ts = out.timeseries(["t_s", "mid_deflection_m", "fluid_force_y_N"])
+    prog = out.progress(p.t_end)
+    ts.write(0.0, 0.0, 0.0)
+    rows: list[tuple[float, float]] = []
+
+    def on_window(r):
+        w = float(mid.point_displacement()[0, 1])
+        fy = float(coupled.fluid.read_data("Force").sum(axis=0)[1])
+        rows.append((r.t_s, w))
+        ts.write(r.t_s, w, fy)
+        prog.update(r.t_s, r.dt_s, sim.n_steps, f"w = {w:.3e} m it = {r.iterations}")
+        if not math.isfinite(w):
+            raise FloatingPointError(f"mid-span deflection became {w} at t = {r.t_s} s")
+
+    csum = coupled.run(p.t_end, on_window=on_window)
+    prog.close()
+    coupled.logs.close()
+
+    # 7. Post-process ------------------------------------------------------------------
+    t = np.array([r[0] for r in rows])
+    w = np.array([r[1] for r in rows])
+    sel = t >= p.average_from * p.t_end
+    w_mean = -float(np.mean(w[sel])) if np.any(sel) else float("nan")
+    metrics = {
+        **refs,
+        "w_static_fe_m": w_fe,
+        "c0_m_s": c0,
+        "mean_deflection_m": w_mean,
+        "rel_err_timoshenko": abs(w_mean / refs["w_T_m"] - 1.0),
+        "rel_err_static_fe": abs(w_mean / w_fe - 1.0),
+        "rel_dev_euler_bernoulli": w_mean / refs["w_EB_m"] - 1.0,
+        "fe_static_vs_timoshenko": w_fe / refs["w_T_m"] - 1.0,
+        "oscillation_period_s": _period(t, w),
+        "coupling": csum,
+    }
+    work = max(abs(csum.get("fluid_work_J", 0.0)), abs(csum.get("solid_work_J", 0.0)), 1e-300)
+    checks = [
+        check("mean_deflection_rel_err_vs_timoshenko", metrics["rel_err_timoshenko"], 0.02,
+              note="EB + shear term; 2D FE static solution is 0.7 % from it"),
+        check("mean_deflection_rel_err_vs_static_fe", metrics["rel_err_static_fe"], 0.02),
+        check("interface_energy_mismatch_rel", abs(csum.get("mismatch_J", 0.0)) / work, 0.05,
+              note="|fluid work - solid work| / work"),
+    ]
+    return {
+        "n_steps": sim.n_steps,
+        "n_fluid_particles": sim.n_fluid,
+        "n_wall_particles": sim.n_wall,
+        "n_windows": len(rows),
+        "metrics": metrics,
+        "checks": checks,
+    }
+
+
+def _static_fe_deflection(p: Parameters, sm, mat) -> float:
+    """Static mid-span deflection (m, positive down) of the solid alone under q."""
+    from structures import Clamped, PointEvaluator, Solid, Traction
+
+    s = Solid(sm, mat, degree=p.degree, bcs=[Clamped("clamped")],
+              tractions=[Traction("top", (0.0, -p.rho * p.g * p.H))], gravity=(0.0, -p.g))
+    s.solve_static()
+    ev = PointEvaluator(s, np.array([[0.5 * p.L, -0.5 * p.h_s]]))
+    return -float(ev.point_displacement()[0, 1])
+
+
+def _period(t: np.ndarray, w: np.ndarray) -> float:
+    """Period (s) of the dominant oscillation: peak of the spectrum of w − mean(w)."""
+    if t.size < 16:
+        return float("nan")
+    tu = np.linspace(t[0], t[-1], t.size)
+    d = np.interp(tu, t, w)
+    d = (d - d.mean()) * np.hanning(d.size)
+    spec = np.abs(np.fft.rfft(d))
+    freq = np.fft.rfftfreq(d.size, tu[1] - tu[0])
+    k = int(np.argmax(spec[1:])) + 1
+    return float(1.0 / freq[k])
+
+
+def plot(run_dir: Path) -> list[Path]:
+    """Mid-span deflection vs time, with the static references and Ng et al. 2020 (NUM)."""
+    import json
+
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    ts = np.genfromtxt(run_dir / "timeseries.csv", delimiter=",", names=True)
+    m = json.loads((run_dir / "summary.json").read_text())["metrics"]
+    ng = np.genfromtxt(HERE / "reference" / "hydrostatic_plate_ng2020_sphvcpm_mid_deflection.csv",
+                       delimiter=",", skip_header=2)
+    fig, ax = plt.subplots(figsize=(7, 4))
+    ax.plot(ts["t_s"], ts["mid_deflection_m"] * 1e3, label="sphfsi (SPH–FEM)")
+    ax.plot(ng[:, 0], ng[:, 1] * 1e-1, "--", lw=1, label="Ng et al. 2020, SPH-VCPM (NUM)")
+    ax.axhline(-m["w_EB_m"] * 1e3, color="k", ls=":", label="static, Euler–Bernoulli")
+    ax.axhline(-m["w_T_m"] * 1e3, color="k", ls="-.", label="static, with shear (Timoshenko)")
+    ax.axhline(-m["mean_deflection_m"] * 1e3, color="C3", lw=1, label="sphfsi mean")
+    ax.set_xlabel("t (s)")
+    ax.set_ylabel("mid-span deflection (mm)")
+    ax.legend(fontsize=8)
+    ax.grid(alpha=0.3)
+    fig.tight_layout()
+    out = run_dir / "mid_deflection.png"
+    fig.savefig(out, dpi=120)
+    plt.close(fig)
+    return [out]
+
+
+CASE = Case(
+    name="hydrostatic-plate",
+    summary="water column on a clamped elastic plate (Fourey 2017): mean deflection vs static theory",
+    parameters=Parameters,
+    run=run,
+    plot=plot,
+    smoke={"dx": 0.05, "t_end": 0.01, "H": 1.0, "mesh_size": 0.025},
+    validation={"dx": 0.01, "t_end": 0.1},
+)

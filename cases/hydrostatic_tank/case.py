@@ -1,0 +1,203 @@
+"""Hydrostatic tank (2D): still water of depth ``H`` in a box of width ``W``.
+
+The water starts in hydrostatic balance (density from the EOS inverse of rho0 g (H - y))
+between Adami dummy walls; after the acoustic transient settles, the pressure along the
+depth must match ``rho0 g (H - y)`` within 1 % below the surface layer (the top ``3 dx``,
+where the kernel is truncated), mass must be conserved (it is, particle masses are constant;
+the check is on the mean density instead: its drift measures spurious compression) and no
+particle may cross a wall. Reference: the analytical hydrostatic pressure (ANA).
+
+Sequence: Parameters → Geometry → Fluid → Run → Post-process.
+"""
+
+from __future__ import annotations
+
+import csv
+import logging
+import math
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+import sphfsi
+from coupling.params import param
+from coupling.registry import Case, check
+from sphfsi.io import ParticleWriter
+
+log = logging.getLogger(__name__)
+HERE = Path(__file__).parent
+
+
+# 1. Parameters --------------------------------------------------------------------------
+@dataclass(frozen=True)
+class Parameters:
+    """Hydrostatic tank; defaults give a 50 x 50 particle column."""
+
+    H: float = param(0.5, "m", "water depth", positive=True)
+    W: float = param(0.5, "m", "tank (and water) width", positive=True)
+    dx: float = param(0.01, "m", "particle spacing", positive=True)
+    t_end: float = param(1.0, "s", "simulated time", positive=True)
+    settle: float = param(0.5, "-", "judge the pressure averaged over t >= settle t_end",
+                          bounds=(0.0, 0.95))
+    c0: float | None = param(None, "m/s", "sound speed; 20 sqrt(g H) when none", positive=True,
+                             optional=True)
+    h_factor: float = param(1.5, "-", "smoothing length h / dx", bounds=(1.0, 3.0))
+    kernel: str = param("wendland", "-", "SPH kernel", choices=("wendland", "cubic"))
+    density_diffusion: str = param("fourtakas", "-", "delta-SPH density diffusion",
+                                   choices=("molteni", "fourtakas", "none"))
+    alpha: float = param(0.02, "-", "artificial viscosity coefficient", bounds=(0.0, 1.0))
+    g: float = param(9.81, "m/s^2", "gravity", bounds=(0.0, 100.0))
+    rho0: float = param(1000.0, "kg/m^3", "water density", positive=True)
+    probe_every: float = param(0.005, "s", "time-series interval", positive=True)
+    output_every: float = param(0.0, "s", "particle output interval (0: none)", bounds=(0.0, None))
+
+    def validate(self) -> None:
+        if self.dx > min(self.H, self.W) / 8:
+            raise ValueError(f"dx = {self.dx} m must be <= min(H, W)/8 = {min(self.H, self.W) / 8} m")
+
+
+# 2. Geometry and 3. Fluid --------------------------------------------------------------
+def build(p: Parameters) -> sphfsi.Simulation:
+    """The still-water simulation (tank walls: 'tank')."""
+    # 20 sqrt(g H): the reference rho0 g h ignores compressibility, an O(g H / c0^2) error
+    # (1 % at 10 sqrt(g H), 0.25 % here)
+    c0 = p.c0 if p.c0 is not None else 20.0 * math.sqrt(p.g * p.H)
+    cfg = sphfsi.SPHConfig(dim=2, dx=p.dx, c0=c0, rho0=p.rho0, h_factor=p.h_factor,
+                           gravity=(0.0, -p.g), kernel=p.kernel,
+                           density_diffusion=p.density_diffusion, alpha=p.alpha)
+    fluid = sphfsi.lattice_box([0.0, 0.0], [p.W, p.H], p.dx)
+    rho = sphfsi.hydrostatic_density(p.H - fluid[:, 1], rho0=p.rho0, c0=c0, g=p.g)
+    sim = sphfsi.Simulation(cfg, fluid, density=rho)
+    sim.add_wall("tank", sphfsi.box_walls([0.0, 0.0], [p.W, 1.2 * p.H], p.dx, cfg.wall_layers))
+    return sim
+
+
+def depth_profile(y_p: np.ndarray, p_p: np.ndarray, dx: float) -> tuple[np.ndarray, np.ndarray]:
+    """Mean pressure (Pa) and mean height (m) per lattice row of particles at heights y_p."""
+    rows = np.floor(y_p / dx).astype(int)
+    ks = np.unique(rows)
+    y = np.array([y_p[rows == k].mean() for k in ks])
+    pm = np.array([p_p[rows == k].mean() for k in ks])
+    return y, pm
+
+
+# 4. Run ------------------------------------------------------------------------------------
+def run(p: Parameters, out) -> dict:
+    sim = build(p)
+    rhog = p.rho0 * p.g
+    m0 = float(sim.fluid.m.sum())
+    rho_mean0 = float(sim.fluid.rho.mean())
+    ts = out.timeseries(["t_s", "p_bottom_Pa", "p_mid_Pa", "rho_mean_kg_m3"])
+    prog = out.progress(p.t_end)
+    writer = (ParticleWriter(out.file("particles"), every=p.output_every, enabled=out.is_root)
+              if p.output_every > 0 else None)
+    probes = np.array([[0.5 * p.W, 0.0], [0.5 * p.W, 0.5 * p.H]])
+    crossed = 0
+    t_next = 0.0
+    p_bottom = []
+    # time averages per particle (by id) over the settled window: the acoustic oscillation
+    # left by the start is only weakly damped, so an instant would be judged at its phase
+    acc_p = np.zeros(sim.n_fluid)
+    acc_y = np.zeros(sim.n_fluid)
+    n_acc = 0
+    while True:
+        if sim.t >= t_next - 1e-12:
+            pb, pm = sphfsi.pressure_at(sim, probes)
+            ts.write(sim.t, pb, pm, float(sim.fluid.rho.mean()))
+            if sim.t >= p.settle * p.t_end:
+                p_bottom.append(pb)
+                ids = sim.fluid.ids
+                acc_p[ids] += sim.fluid.p
+                acc_y[ids] += sim.fluid.x[:, 1]
+                n_acc += 1
+            t_next += p.probe_every
+        if writer is not None:
+            writer.maybe_write(sim)
+        if sim.t >= p.t_end - 1e-12:
+            break
+        dt = sim.step(min(sim.stable_dt(), p.t_end - sim.t))
+        x = sim.fluid.x
+        crossed = max(crossed, int(np.count_nonzero((x[:, 0] < 0) | (x[:, 0] > p.W) | (x[:, 1] < 0))))
+        prog.update(sim.t, dt, sim.n_steps)
+    prog.close()
+    if writer is not None:
+        writer.close()
+
+    # 5. Post-process -------------------------------------------------------------------
+    y, pm = depth_profile(acc_y / n_acc, acc_p / n_acc, p.dx)
+    ref = rhog * (p.H - y)
+    deep = (p.H - y) >= 3 * p.dx
+    rel = np.abs(pm[deep] - ref[deep]) / ref[deep]
+    with open(out.file("pressure_profile.csv"), "w", newline="") as fh:
+        w = csv.writer(fh)
+        w.writerow(["y_m", "p_Pa", "p_ref_Pa"])
+        w.writerows(zip(y, pm, ref))
+    pb_mean = float(np.mean(p_bottom))
+    err_bottom = abs(pb_mean - rhog * p.H) / (rhog * p.H)
+    rho_drift = abs(float(sim.fluid.rho.mean()) - rho_mean0) / rho_mean0
+    metrics = {
+        "p_rel_err_max": float(rel.max()),
+        "p_rel_err_mean": float(rel.mean()),
+        "p_bottom_mean_Pa": pb_mean,
+        "p_bottom_rel_err": err_bottom,
+        "mass_rel_change": abs(float(sim.fluid.m.sum()) - m0) / m0,
+        "rho_mean_rel_drift": rho_drift,
+        "particles_outside": crossed,
+        "v_max_final_m_s": float(np.linalg.norm(sim.fluid.v, axis=1).max()),
+        "c0_m_s": sim.config.c0,
+    }
+    return {
+        "n_steps": sim.n_steps,
+        "n_fluid_particles": sim.n_fluid,
+        "n_wall_particles": sim.n_wall,
+        "metrics": metrics,
+        "checks": [
+            check("p_rel_err_max", metrics["p_rel_err_max"], 0.01,
+                  note="row-mean pressure vs rho0 g (H - y), depth >= 3 dx, settled mean"),
+            check("p_bottom_rel_err", err_bottom, 0.01, note="bottom-centre probe, settled mean"),
+            check("mass_rel_change", metrics["mass_rel_change"], 1e-12),
+            check("rho_mean_rel_drift", rho_drift, 1e-3),
+            check("particles_outside", crossed, 0),
+        ],
+    }
+
+
+def plot(out_dir: Path) -> list[Path]:
+    import json
+
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    prof = np.genfromtxt(out_dir / "pressure_profile.csv", delimiter=",", names=True)
+    tsd = np.genfromtxt(out_dir / "timeseries.csv", delimiter=",", names=True)
+    fig, ax = plt.subplots(1, 2, figsize=(10, 4))
+    ax[0].plot(prof["p_ref_Pa"], prof["y_m"], "k-", label=r"$\rho_0 g (H-y)$ (ANA)")
+    ax[0].plot(prof["p_Pa"], prof["y_m"], "o", ms=3, label="sphfsi, row mean (settled)")
+    ax[0].set_xlabel("p (Pa)")
+    ax[0].set_ylabel("y (m)")
+    ax[0].legend()
+    ax[1].plot(tsd["t_s"], tsd["p_bottom_Pa"], label="bottom-centre probe")
+    cfg = json.loads((out_dir / "config.json").read_text())["parameters"]
+    ax[1].axhline(cfg["rho0"] * cfg["g"] * cfg["H"], color="k", lw=0.8, label=r"$\rho_0 g H$")
+    ax[1].set_xlabel("t (s)")
+    ax[1].set_ylabel("p (Pa)")
+    ax[1].legend()
+    fig.tight_layout()
+    path = out_dir / "hydrostatic_tank.png"
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+    return [path]
+
+
+CASE = Case(
+    name="hydrostatic-tank",
+    summary="2D still water in a box: pressure vs rho g h, mass, wall tightness",
+    parameters=Parameters,
+    run=run,
+    plot=plot,
+    smoke={"dx": 0.025, "t_end": 0.5},
+    validation={"dx": 0.005, "t_end": 1.0},
+)

@@ -1,0 +1,233 @@
+"""2D dam break of Lobovsky et al. (2014), H = 0.3 m: wall pressures and water levels.
+
+Tank 1.61 m long; a water column 0.6 m long and ``H`` = 0.3 m high against the upstream wall
+(x = 0) is released at t = 0 and hits the downstream wall (x = 1.61 m). Pressure sensors on
+the downstream wall at 3, 15, 30 and 80 mm above the bed (``p_s1_Pa`` ... ``p_s4_Pa``); water
+levels at x = 0.300, 0.865, 1.114 and 1.3625 m (``h1_m`` ... ``h4_m``). Reference: the
+experiment (EXP, Lobovsky et al. 2014, J. Fluids Struct. 48:407,
+doi:10.1016/j.jfluidstructs.2014.03.009), one repetition at 20 kHz, nondimensional
+(T = t sqrt(g/H), p/(rho g H), h/H).
+
+Judged as the reference README asks (impact peaks vary by 20-50 % between repetitions):
+per sensor the arrival time (first T with p/(rho g H) >= 0.1), the plateau (mean over
+T in [4, 5.5], after the impact and before the reflected wave returns) and the impulse
+(integral of p/(rho g H) dT over T in [0, 5.5]); per gauge the RMS of h/H over T in [0, 5.5].
+
+Deviations: 2D (the experiment is a 3D tank 0.15 m wide); the pressure is the kernel average
+over the fluid within 2h of the sensor point (sensors have a 4.5 mm membrane).
+
+Sequence: Parameters → Geometry → Fluid → Run → Post-process.
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+import sphfsi
+from coupling.params import param
+from coupling.registry import Case, check
+from sphfsi.io import ParticleWriter
+
+log = logging.getLogger(__name__)
+HERE = Path(__file__).parent
+REF = HERE / "reference"
+
+SENSOR_Y = (0.003, 0.015, 0.030, 0.080)  # m above the bed, on the downstream wall
+GAUGE_X = (0.300, 0.865, 1.114, 1.3625)  # m from the upstream wall
+GAUGE_REF = ("H1_2", "H2_3", "H3_3", "H4_4")
+PLATEAU = (4.0, 5.5)  # T window
+T_JUDGE = 5.5
+
+
+# 1. Parameters --------------------------------------------------------------------------
+@dataclass(frozen=True)
+class Parameters:
+    """Lobovsky et al. 2014, H = 0.3 m; SI units."""
+
+    H: float = param(0.3, "m", "initial water height", positive=True)
+    L: float = param(0.6, "m", "initial water column length", positive=True)
+    tank_length: float = param(1.61, "m", "tank length", positive=True)
+    tank_height: float = param(0.6, "m", "tank wall height", positive=True)
+    dx: float = param(0.005, "m", "particle spacing", positive=True)
+    t_end: float = param(1.05, "s", "simulated time (T = 6)", positive=True)
+    c0: float | None = param(None, "m/s", "sound speed; 10 sqrt(2 g H) when none", positive=True,
+                             optional=True)
+    h_factor: float = param(1.5, "-", "smoothing length h / dx", bounds=(1.0, 3.0))
+    kernel: str = param("wendland", "-", "SPH kernel", choices=("wendland", "cubic"))
+    density_diffusion: str = param("fourtakas", "-", "delta-SPH density diffusion",
+                                   choices=("molteni", "fourtakas", "none"))
+    alpha: float = param(0.02, "-", "artificial viscosity coefficient", bounds=(0.0, 1.0))
+    slip: str = param("free-slip", "-", "wall condition", choices=("no-slip", "free-slip"))
+    g: float = param(9.81, "m/s^2", "gravity", positive=True)
+    rho0: float = param(1000.0, "kg/m^3", "water density", positive=True)
+    probe_every: float = param(0.0005, "s", "time-series interval", positive=True)
+    output_every: float = param(0.0, "s", "particle output interval (0: none)", bounds=(0.0, None))
+
+    def validate(self) -> None:
+        if self.dx > self.H / 10:
+            raise ValueError(f"dx = {self.dx} m must be <= H/10 = {self.H / 10} m")
+        if self.L >= self.tank_length:
+            raise ValueError(f"L = {self.L} m must be < tank_length = {self.tank_length} m")
+        if self.tank_height < self.H:
+            raise ValueError(f"tank_height = {self.tank_height} m must be >= H = {self.H} m")
+
+
+# 2. Geometry and 3. Fluid ---------------------------------------------------------------
+def build(p: Parameters) -> sphfsi.Simulation:
+    c0 = p.c0 if p.c0 is not None else 10.0 * math.sqrt(2.0 * p.g * p.H)
+    cfg = sphfsi.SPHConfig(dim=2, dx=p.dx, c0=c0, rho0=p.rho0, h_factor=p.h_factor,
+                           gravity=(0.0, -p.g), kernel=p.kernel, slip=p.slip,
+                           density_diffusion=p.density_diffusion, alpha=p.alpha)
+    fluid = sphfsi.lattice_box([0.0, 0.0], [p.L, p.H], p.dx)
+    rho = sphfsi.hydrostatic_density(p.H - fluid[:, 1], rho0=p.rho0, c0=c0, g=p.g)
+    sim = sphfsi.Simulation(cfg, fluid, density=rho)
+    sim.add_wall("tank", sphfsi.box_walls([0.0, 0.0], [p.tank_length, p.tank_height], p.dx,
+                                          cfg.wall_layers))
+    return sim
+
+
+def _ref(name: str) -> np.ndarray:
+    return np.genfromtxt(REF / f"lobovsky2014_H300_{name}.csv", delimiter=",", skip_header=2)
+
+
+# 4. Run ---------------------------------------------------------------------------------
+def run(p: Parameters, out) -> dict:
+    sim = build(p)
+    cols = ["t_s"] + [f"p_s{k}_Pa" for k in range(1, 5)] + [f"h{k}_m" for k in range(1, 5)]
+    ts = out.timeseries(cols)
+    prog = out.progress(p.t_end)
+    writer = (ParticleWriter(out.file("particles"), every=p.output_every, enabled=out.is_root)
+              if p.output_every > 0 else None)
+    sensors = np.array([[p.tank_length, y] for y in SENSOR_Y])
+    rows = []
+    t_next = 0.0
+    while True:
+        if sim.t >= t_next - 1e-12:
+            pr = sphfsi.pressure_at(sim, sensors)
+            hs = [sphfsi.water_height(sim, x) for x in GAUGE_X]
+            row = (sim.t, *pr, *hs)
+            ts.write(*row)
+            rows.append(row)
+            t_next += p.probe_every
+        if writer is not None:
+            writer.maybe_write(sim)
+        if sim.t >= p.t_end - 1e-12:
+            break
+        dt = sim.step(min(sim.stable_dt(), p.t_end - sim.t))
+        prog.update(sim.t, dt, sim.n_steps)
+    prog.close()
+    if writer is not None:
+        writer.close()
+    metrics = compare(np.array(rows), p)
+    metrics["c0_m_s"] = sim.config.c0
+    checks = []
+    if "p1_arrival_T_err" in metrics:
+        for k in range(1, 5):
+            checks.append(check(f"p{k}_arrival_T_err", abs(metrics[f"p{k}_arrival_T_err"]), 0.2,
+                                note="|T_arrival sim - exp|, threshold p/(rho g H) = 0.1"))
+            checks.append(check(f"p{k}_plateau_rel_err", abs(metrics[f"p{k}_plateau_rel_err"]), 0.2,
+                                note="mean p over T in [4, 5.5]"))
+            checks.append(check(f"p{k}_impulse_rel_err", abs(metrics[f"p{k}_impulse_rel_err"]), 0.2,
+                                note="integral of p dT over T in [0, 5.5]"))
+        for k in range(1, 5):
+            checks.append(check(f"h{k}_rms_err", metrics[f"h{k}_rms_err"], 0.05,
+                                note="RMS of h/H over T in [0, 5.5]"))
+    return {"n_steps": sim.n_steps, "n_fluid_particles": sim.n_fluid,
+            "n_wall_particles": sim.n_wall, "metrics": metrics, "checks": checks}
+
+
+# 5. Post-process ------------------------------------------------------------------------
+def _arrival(T: np.ndarray, pn: np.ndarray, thr: float = 0.1) -> float:
+    k = np.nonzero(pn >= thr)[0]
+    return float(T[k[0]]) if k.size else float("nan")
+
+
+def _integral(T: np.ndarray, y: np.ndarray, lo: float, hi: float) -> float:
+    s = (T >= lo) & (T <= hi)
+    return float(np.trapz(y[s], T[s]))
+
+
+def compare(rows: np.ndarray, p: Parameters) -> dict:
+    """Arrival, plateau and impulse per sensor; RMS of h/H per gauge (see module doc)."""
+    t = rows[:, 0]
+    T = t * math.sqrt(p.g / p.H)
+    m: dict[str, float] = {}
+    if T[-1] < T_JUDGE or abs(p.H - 0.3) > 1e-9:
+        return m  # the reference is for H = 0.3 m, judged up to T = 5.5
+    rhogH = p.rho0 * p.g * p.H
+    for k in range(1, 5):
+        ref = _ref(f"pressure_sensor_{k}")
+        pn = rows[:, k] / rhogH
+        a_sim, a_exp = _arrival(T, pn), _arrival(ref[:, 0], ref[:, 1])
+        m[f"p{k}_arrival_T"] = a_sim
+        m[f"p{k}_arrival_T_err"] = a_sim - a_exp
+        pl_sim = float(pn[(T >= PLATEAU[0]) & (T <= PLATEAU[1])].mean())
+        pl_exp = float(ref[(ref[:, 0] >= PLATEAU[0]) & (ref[:, 0] <= PLATEAU[1]), 1].mean())
+        m[f"p{k}_plateau"] = pl_sim
+        m[f"p{k}_plateau_rel_err"] = (pl_sim - pl_exp) / pl_exp
+        i_sim, i_exp = _integral(T, pn, 0, T_JUDGE), _integral(ref[:, 0], ref[:, 1], 0, T_JUDGE)
+        m[f"p{k}_impulse"] = i_sim
+        m[f"p{k}_impulse_rel_err"] = (i_sim - i_exp) / i_exp
+        m[f"p{k}_peak"] = float(pn.max())
+    for k, name in enumerate(GAUGE_REF, start=1):
+        ref = _ref(f"waterlevel_{name}")
+        s = ref[:, 0] <= T_JUDGE
+        hn = np.interp(ref[s, 0], T, rows[:, 4 + k] / p.H)
+        m[f"h{k}_rms_err"] = float(np.sqrt(np.mean((hn - ref[s, 1]) ** 2)))
+    return m
+
+
+def plot(out_dir: Path) -> list[Path]:
+    import json
+
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    cfg = json.loads((out_dir / "config.json").read_text())["parameters"]
+    H, g, rho0 = cfg["H"], cfg["g"], cfg["rho0"]
+    d = np.genfromtxt(out_dir / "timeseries.csv", delimiter=",", names=True)
+    T = d["t_s"] * math.sqrt(g / H)
+    fig, ax = plt.subplots(2, 4, figsize=(16, 7))
+    for k in range(1, 5):
+        a = ax[0, k - 1]
+        ref = _ref(f"pressure_sensor_{k}")
+        a.plot(ref[:, 0], ref[:, 1], "k-", lw=0.6, label="Lobovsky 2014 (EXP)")
+        a.plot(T, d[f"p_s{k}_Pa"] / (rho0 * g * H), "-", lw=0.8, label="sphfsi")
+        a.set_xlim(0, T[-1])
+        a.set_ylim(-0.2, 3.5)
+        a.set_title(f"sensor {k} ({1000 * SENSOR_Y[k - 1]:.0f} mm)")
+        a.set_xlabel(r"$T = t\sqrt{g/H}$")
+        a.set_ylabel(r"$p/(\rho g H)$")
+        a.legend(fontsize=7)
+        a = ax[1, k - 1]
+        ref = _ref(f"waterlevel_{GAUGE_REF[k - 1]}")
+        a.plot(ref[:, 0], ref[:, 1], "k-", lw=0.8, label="Lobovsky 2014 (EXP)")
+        a.plot(T, d[f"h{k}_m"] / H, "-", label="sphfsi")
+        a.set_xlim(0, T[-1])
+        a.set_title(f"H{k}, x = {GAUGE_X[k - 1]} m")
+        a.set_xlabel(r"$T$")
+        a.set_ylabel(r"$h/H$")
+        a.legend(fontsize=7)
+    fig.tight_layout()
+    path = out_dir / "lobovsky_2d.png"
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return [path]
+
+
+CASE = Case(
+    name="lobovsky-2d",
+    summary="Lobovsky et al. 2014 dam break, H = 0.3 m: wall pressures and water levels",
+    parameters=Parameters,
+    run=run,
+    plot=plot,
+    smoke={"dx": 0.01},
+    validation={"dx": 0.0025},
+)

@@ -1,0 +1,109 @@
+"""The SPH fluid as a coupling participant (inputs: wall motion; output: wall force).
+
+The fluid's interface points are the wall (dummy) particles of one driven wall set, in the
+order they were added (``sphfsi`` keeps that order through its re-sorting). Their motion is
+``x_w = X_w + u_w`` with ``X_w`` the reference positions; the coupling writes ``u_w, v_w, a_w``
+(already mapped with ``N``) at the end of each step, and the adapter sets the wall state
+there before the SPH step (the engine evaluates forces at the step's end positions).
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from coupling.protocol import (
+    ACCELERATION,
+    DISPLACEMENT,
+    FORCE,
+    VELOCITY,
+    Snapshot,
+    as_interface_array,
+    check_relative_time,
+)
+
+__all__ = ["SPHParticipant"]
+
+
+class SPHParticipant:
+    """A :class:`sphfsi.Simulation` with a driven wall set, as a Participant.
+
+    Args:
+        sim: the SPH simulation; ``wall`` must have been added with ``kind="driven"``.
+        wall: name of the driven wall set.
+        reference_positions: (n, dim) reference positions X_w of its particles (m);
+            the wall's current positions when None.
+    """
+
+    def __init__(self, sim: Any, wall: str, reference_positions: ArrayLike | None = None):
+        ws = sim.walls.get(wall) if hasattr(sim, "walls") else None
+        if ws is None:
+            raise ValueError(f"the simulation has no wall set '{wall}'; it has {list(sim.walls)}")
+        if ws.kind != "driven":
+            raise ValueError(f"wall set '{wall}' is '{ws.kind}'; coupling needs kind='driven'")
+        self.sim = sim
+        self.wall = wall
+        self.dim = sim.dim
+        self.n = ws.n
+        X = sim.wall_positions(wall) if reference_positions is None else reference_positions
+        self.X = as_interface_array(X, "reference_positions", n=self.n, dim=self.dim).copy()
+        z = np.zeros((self.n, self.dim))
+        # Kinematics at the start and end of the last step (index 0: start, 1: end).
+        self._kin = {k: [z.copy(), z.copy()] for k in (DISPLACEMENT, VELOCITY, ACCELERATION)}
+        self._next = {k: None for k in self._kin}
+        self._force = z.copy()
+        self.substeps = 0
+
+    # -- protocol ---------------------------------------------------------------------
+    def initialize(self) -> None:
+        u, v, a = (self._kin[k][1] for k in (DISPLACEMENT, VELOCITY, ACCELERATION))
+        self.sim.set_wall_state(self.wall, self.X + u, v, a)
+        # The force at the initial state: the first solid step's load.
+        self._force = np.array(self.sim.wall_force(self.wall), dtype=np.float64)
+
+    def max_time_step(self) -> float:
+        return float(self.sim.stable_dt())
+
+    def write_data(self, name: str, values: NDArray[np.float64]) -> None:
+        if name not in self._kin:
+            raise ValueError(f"the fluid takes {list(self._kin)}, not '{name}'")
+        self._next[name] = as_interface_array(values, name, n=self.n, dim=self.dim).copy()
+
+    def read_data(self, name: str, relative_time: float = 1.0) -> NDArray[np.float64]:
+        tau = check_relative_time(relative_time)
+        if name == FORCE:
+            return self._force.copy()
+        if name not in self._kin:
+            raise ValueError(f"the fluid has outputs {[FORCE, *self._kin]}, not '{name}'")
+        s, e = self._kin[name]
+        return (1.0 - tau) * s + tau * e
+
+    def advance(self, dt: float) -> None:
+        if not (dt > 0 and math.isfinite(dt)):
+            raise ValueError(f"dt must be positive and finite, got {dt!r}")
+        for k in self._kin:
+            start = self._kin[k][1]
+            end = self._next[k] if self._next[k] is not None else start
+            self._kin[k] = [start, end]
+            self._next[k] = None
+        u, v, a = (self._kin[k][1] for k in (DISPLACEMENT, VELOCITY, ACCELERATION))
+        self.sim.set_wall_state(self.wall, self.X + u, v, a)
+        self.sim.reset_force_average(self.wall)
+        self.sim.step(dt)
+        self._force = np.array(self.sim.wall_force_average(self.wall), dtype=np.float64)
+        self.substeps += 1
+
+    def save_state(self) -> Snapshot:
+        kin = {f"{k}_{i}": self._kin[k][i] for k in self._kin for i in (0, 1)}
+        return Snapshot(sim=self.sim.save_state(), force=self._force, substeps=self.substeps, **kin)
+
+    def restore_state(self, state: Snapshot) -> None:
+        self.sim.restore_state(state["sim"])
+        for k in self._kin:
+            self._kin[k] = [state.array(f"{k}_0"), state.array(f"{k}_1")]
+            self._next[k] = None
+        self._force = state.array("force")
+        self.substeps = state["substeps"]

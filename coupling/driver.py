@@ -1,0 +1,133 @@
+"""The generic coupled run: any two participants, a mapping, a scheme, logs.
+
+Cases build the participants' adapters and call::
+
+    sim = CoupledSimulation(fluid, solid, mapping, coupling_scheme("serial-implicit"),
+                            CouplingLogs(out.path))
+    summary = sim.run(p.t_end, on_window=lambda r: ts.write(r.t_s, probe()))
+
+``run`` initializes both participants (once), then computes windows until ``t_end``; the
+last window is shortened to land on ``t_end`` exactly. After every accepted window it
+records the :class:`~coupling.schemes.WindowResult` in the logs and calls ``on_window``
+with it (the participants are then at the window end, so probes read the accepted state).
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+import time
+from collections.abc import Callable
+from typing import Any
+
+from .logs import CouplingLogs
+from .mapping import Mapping
+from .protocol import Participant, check_participant
+from .schemes import CouplingScheme, WindowResult
+
+__all__ = ["CoupledSimulation"]
+
+_log = logging.getLogger(__name__)
+
+
+class CoupledSimulation:
+    """Drives a fluid and a solid participant through a coupling scheme.
+
+    Args:
+        fluid: the participant that reads motion and writes ``Force`` on wall points.
+        solid: the participant that reads nodal ``Force`` and writes its motion.
+        mapping: wall points ↔ interface nodes (``motion``/``loads``).
+        scheme: a :class:`~coupling.schemes.CouplingScheme` (one per simulation).
+        logs: where windows are recorded; ``None`` keeps them in memory only.
+
+    Raises:
+        TypeError: a participant lacks protocol methods, or ``scheme`` is not a scheme.
+    """
+
+    def __init__(
+        self,
+        fluid: Participant,
+        solid: Participant,
+        mapping: Mapping,
+        scheme: CouplingScheme,
+        logs: CouplingLogs | None = None,
+    ) -> None:
+        check_participant(fluid, "fluid")
+        check_participant(solid, "solid")
+        if not isinstance(scheme, CouplingScheme):
+            raise TypeError(f"scheme must be a CouplingScheme, got {type(scheme).__name__}")
+        self.fluid = fluid
+        self.solid = solid
+        self.mapping = mapping
+        self.scheme = scheme
+        self.logs = logs if logs is not None else CouplingLogs(None)
+        self.t = 0.0
+        self.windows: list[WindowResult] = []
+        self.wall_time_s = 0.0
+        self._initialized = False
+
+    def initialize(self) -> None:
+        """Initialize both participants and bind the scheme (done by :meth:`run`)."""
+        if self._initialized:
+            return
+        self.fluid.initialize()
+        self.solid.initialize()
+        self.scheme.initialize(self.fluid, self.solid, self.mapping)
+        self._initialized = True
+
+    def run(
+        self,
+        t_end: float,
+        *,
+        on_window: Callable[[WindowResult], Any] | None = None,
+    ) -> dict[str, Any]:
+        """Advance to ``t_end`` s (absolute time) and return the run summary.
+
+        Calling ``run`` again with a later ``t_end`` continues the same run.
+
+        Args:
+            t_end: end time in s (> the current time).
+            on_window: called with each accepted window's record.
+
+        Returns:
+            :meth:`CouplingLogs.summary` plus ``wall_time_s`` and the scheme's time split
+            ``time_fluid_s``, ``time_solid_s``, ``time_mapping_s``, ``time_scheme_s``.
+
+        Raises:
+            ValueError: ``t_end`` is not finite or not after the current time.
+            coupling.schemes.CouplingDivergedError: the coupled problem diverged.
+        """
+        if not (isinstance(t_end, (int, float)) and math.isfinite(t_end) and t_end > self.t):
+            raise ValueError(f"t_end must be a finite time > t = {self.t} s, got {t_end!r}")
+        t_start = time.perf_counter()
+        self.initialize()
+        eps = 1e-12 * max(1.0, abs(t_end))
+        while self.t < t_end - eps:
+            dt = self.scheme.window_size()
+            if self.t + dt > t_end - eps:
+                dt = t_end - self.t
+            elif self.t + 1.5 * dt > t_end:
+                # two equal windows rather than one sliver at the end
+                dt = 0.5 * (t_end - self.t)
+            result = self.scheme.advance_window(self.t, dt)
+            self.t = t_end if abs(result.t_s - t_end) <= eps else result.t_s
+            self.windows.append(result)
+            self.logs.record(result)
+            if on_window is not None:
+                on_window(result)
+        self.wall_time_s += time.perf_counter() - t_start
+        return self.summary()
+
+    def summary(self) -> dict[str, Any]:
+        """The logs' summary with the wall time and the time split."""
+        out = self.logs.summary()
+        out["wall_time_s"] = self.wall_time_s
+        for key, value in self.scheme.timings.items():
+            out[f"time_{key}"] = value
+        return out
+
+    def __repr__(self) -> str:
+        return (
+            f"CoupledSimulation(fluid={type(self.fluid).__name__}, "
+            f"solid={type(self.solid).__name__}, scheme={self.scheme!r}, t={self.t})"
+        )

@@ -1,0 +1,35 @@
+"""The one place that decides how numba compiles the SPH kernels.
+
+Every jitted function in :mod:`sphfsi` takes its decorator options from here, so that
+switching off ``fastmath`` (to compare round-off) or ``parallel`` (to debug a race) is one
+environment variable, not a hunt through the package:
+
+- ``SPHFSI_FASTMATH=0`` disables LLVM fast-math. Fast-math lets LLVM reassociate the pair
+  sums (a few ULP of difference between runs with different thread counts) and assumes
+  no NaN/inf, which is why no kernel tests ``isnan`` inside a jitted loop.
+- ``SPHFSI_PARALLEL=0`` compiles the ``prange`` loops as plain serial loops.
+- ``cache=True`` always: the kernels are compiled once per machine, not once per process
+  (the test suite and the CLI would otherwise spend most of their time in LLVM).
+
+The number of threads is numba's (``NUMBA_NUM_THREADS`` or :func:`numba.set_num_threads`).
+All particle arrays are ``float64`` (:data:`FLOAT`), all indices ``int64`` (:data:`INT`).
+"""
+
+from __future__ import annotations
+
+import os
+
+import numpy as np
+
+__all__ = ["FASTMATH", "PARALLEL", "JIT", "JIT_PARALLEL", "FLOAT", "INT"]
+
+FASTMATH: bool = os.environ.get("SPHFSI_FASTMATH", "1") != "0"
+PARALLEL: bool = os.environ.get("SPHFSI_PARALLEL", "1") != "0"
+
+#: Options for serial kernels.
+JIT: dict = {"cache": True, "fastmath": FASTMATH, "nogil": True}
+#: Options for kernels with a ``prange`` loop over particles.
+JIT_PARALLEL: dict = {**JIT, "parallel": PARALLEL}
+
+FLOAT = np.float64
+INT = np.int64

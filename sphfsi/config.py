@@ -1,0 +1,127 @@
+"""Configuration of the SPH fluid solver (a frozen dataclass, SI units)."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Literal
+
+from .eos import EOS_IDS, EOSName
+from .kernels import KERNEL_IDS, SUPPORT, KernelName
+
+__all__ = ["SPHConfig", "DensityDiffusion", "Viscosity", "Slip"]
+
+DensityDiffusion = Literal["molteni", "fourtakas", "none"]
+Viscosity = Literal["artificial", "laminar"]
+Slip = Literal["no-slip", "free-slip"]
+
+
+@dataclass(frozen=True)
+class SPHConfig:
+    """Numerical and physical parameters of a weakly compressible SPH fluid.
+
+    Attributes:
+        dim: space dimension, 2 or 3.
+        dx: initial particle spacing (m).
+        c0: numerical sound speed (m/s); choose c0 >= 10 max(U_max, sqrt(g H)).
+        rho0: reference density (kg/m^3).
+        h_factor: smoothing length h = h_factor * dx (used when ``h`` is None), 1 to 3.
+            1.5 by default: on a square lattice the SPH pressure gradient of a linear field
+            is then within 0.3 % (2D) / 0.1 % (3D) of exact for Wendland C2, against 2.6 %
+            at 1.3 (the lattice sum of x_ji grad W is 0.974 there); this sets hydrostatics.
+        h: smoothing length (m); overrides ``h_factor``.
+        gravity: body force per unit mass (m/s^2), length ``dim``.
+        kernel: ``"wendland"`` (C2, default) or ``"cubic"``.
+        eos: ``"tait"`` (gamma = ``gamma``) or ``"linear"``.
+        gamma: Tait exponent.
+        density_diffusion: δ-SPH term: ``"molteni"`` (Molteni & Colagrossi 2009),
+            ``"fourtakas"`` (same, on the dynamic density, Fourtakas et al. 2019) or ``"none"``.
+        delta: δ coefficient of the density diffusion (0.1).
+        viscosity: ``"artificial"`` (δ-SPH form, coefficient ``alpha``) or ``"laminar"``
+            (Morris et al. 1997, kinematic viscosity ``nu``).
+        alpha: artificial viscosity coefficient (0.01 to 0.05 typical).
+        nu: kinematic viscosity (m^2/s), used by ``"laminar"`` and its time-step limit.
+        cfl: Courant number C of the time-step criteria (0 < C <= 0.5).
+        slip: default wall condition, ``"no-slip"`` or ``"free-slip"`` (per wall overridable).
+        resort_every: re-sort the fluid particles by cell every this many steps (>= 1).
+    """
+
+    dim: int = 2
+    dx: float = 0.01
+    c0: float = 20.0
+    rho0: float = 1000.0
+    h_factor: float = 1.5
+    h: float | None = None
+    gravity: tuple[float, ...] = (0.0, -9.81)
+    kernel: KernelName = "wendland"
+    eos: EOSName = "tait"
+    gamma: float = 7.0
+    density_diffusion: DensityDiffusion = "molteni"
+    delta: float = 0.1
+    viscosity: Viscosity = "artificial"
+    alpha: float = 0.02
+    nu: float = 1.0e-6
+    cfl: float = 0.25
+    slip: Slip = "no-slip"
+    resort_every: int = 20
+
+    def __post_init__(self) -> None:
+        def bad(name, value, allowed):
+            raise ValueError(f"SPHConfig.{name} must be {allowed}, got {value!r}")
+
+        if self.dim not in (2, 3):
+            bad("dim", self.dim, "2 or 3")
+        for name in ("dx", "c0", "rho0"):
+            v = getattr(self, name)
+            if not (isinstance(v, (int, float)) and math.isfinite(v) and v > 0):
+                bad(name, v, "a positive finite number")
+        if self.h is None:
+            if not (1.0 <= self.h_factor <= 3.0):
+                bad("h_factor", self.h_factor, "in [1, 3]")
+        elif not (self.dx <= self.h <= 3.0 * self.dx):
+            bad("h", self.h, f"in [dx, 3 dx] = [{self.dx}, {3 * self.dx}] m")
+        if len(self.gravity) != self.dim or not all(math.isfinite(g) for g in self.gravity):
+            bad("gravity", self.gravity, f"{self.dim} finite numbers (m/s^2)")
+        object.__setattr__(self, "gravity", tuple(float(g) for g in self.gravity))
+        if self.kernel not in KERNEL_IDS:
+            bad("kernel", self.kernel, f"one of {tuple(KERNEL_IDS)}")
+        if self.eos not in EOS_IDS:
+            bad("eos", self.eos, f"one of {tuple(EOS_IDS)}")
+        if not self.gamma >= 1:
+            bad("gamma", self.gamma, ">= 1")
+        if self.density_diffusion not in ("molteni", "fourtakas", "none"):
+            bad("density_diffusion", self.density_diffusion, "'molteni', 'fourtakas' or 'none'")
+        if not (0.0 <= self.delta <= 1.0):
+            bad("delta", self.delta, "in [0, 1]")
+        if self.viscosity not in ("artificial", "laminar"):
+            bad("viscosity", self.viscosity, "'artificial' or 'laminar'")
+        if not (0.0 <= self.alpha <= 1.0):
+            bad("alpha", self.alpha, "in [0, 1]")
+        if not (self.nu >= 0.0 and math.isfinite(self.nu)):
+            bad("nu", self.nu, ">= 0 (m^2/s)")
+        if not (0.0 < self.cfl <= 0.5):
+            bad("cfl", self.cfl, "in (0, 0.5]")
+        if self.slip not in ("no-slip", "free-slip"):
+            bad("slip", self.slip, "'no-slip' or 'free-slip'")
+        if not (isinstance(self.resort_every, int) and self.resort_every >= 1):
+            bad("resort_every", self.resort_every, "an integer >= 1")
+
+    @property
+    def h_m(self) -> float:
+        """Smoothing length h (m)."""
+        return float(self.h) if self.h is not None else self.h_factor * self.dx
+
+    @property
+    def support(self) -> float:
+        """Kernel support radius 2h (m)."""
+        return SUPPORT * self.h_m
+
+    @property
+    def particle_volume(self) -> float:
+        """Initial particle volume dx^dim (m^dim)."""
+        return self.dx**self.dim
+
+    @property
+    def wall_layers(self) -> int:
+        """Number of dummy-particle layers that cover one kernel support (>= 2h / dx)."""
+        return int(math.ceil(self.support / self.dx - 1e-9))

@@ -1,0 +1,331 @@
+"""The jitted SPH equations: EOS update, Adami wall extrapolation, fluid rates, wall forces.
+
+Conventions (THEORY.md): ``x_ij = x_i - x_j``, ``grad_i W_ij = x_ij * alpha g(q) / h^2``
+(:mod:`sphfsi.kernels`), ``V_j = m_j / rho_j``; ``i`` receives, ``j`` contributes. Positions
+and velocities are (n, 3) arrays (z = 0 in 2D). Every kernel loops over the cell stencil of
+:mod:`sphfsi.nnps`; none allocates.
+
+Fluid rates (weakly compressible δ-SPH: Antuono et al. 2010, CPC 181:532,
+doi:10.1016/j.cpc.2009.11.002; Marrone et al. 2011, CMAME 200:1526,
+doi:10.1016/j.cma.2010.12.016):
+
+- continuity: ``drho_i/dt = rho_i sum_j v_ij . grad_i W_ij V_j``
+  ``+ delta h c0 sum_j psi_ij . grad_i W_ij V_j``,
+  ``psi_ij = 2 (rho_j - rho_i) x_ji / r^2`` (Molteni & Colagrossi 2009, CPC 180:861,
+  doi:10.1016/j.cpc.2008.12.004) over fluid pairs; with ``"fourtakas"`` the hydrostatic part
+  ``rho0 g . x_ji / c0^2`` (first order in the EOS) is removed from ``rho_j - rho_i``
+  (Fourtakas et al. 2019, Comput. Fluids 190:346, doi:10.1016/j.compfluid.2019.06.009);
+- momentum: ``dv_i/dt = -sum_j m_j (p_i + p_j)/(rho_i rho_j) grad_i W_ij + visc + g``;
+  artificial viscosity ``alpha h c0 (rho0/rho_i) sum_j pi_ij grad_i W_ij V_j``,
+  ``pi_ij = v_ij . x_ij / r^2``; or laminar (Morris et al. 1997, JCP 136:214,
+  doi:10.1006/jcph.1997.5776)
+  ``sum_j m_j 2 mu x_ij . grad_i W_ij v_ij / (rho_i rho_j (r^2 + 0.01 h^2))``, mu = rho0 nu.
+
+Walls (Adami, Hu & Adams 2012, JCP 231:7057, doi:10.1016/j.jcp.2012.05.005): for every
+dummy particle w,
+``p_w = [sum_f p_f W_wf + (g - a_w) . sum_f rho_f x_wf W_wf] / sum_f W_wf``,
+``rho_w = EOS^-1(p_w)``, and for no-slip ``v~_w = 2 v_w - sum_f v_f W_wf / sum_f W_wf`` in the
+viscous term (free-slip: no viscous term); the continuity equation uses v_w itself.
+The force of the fluid on w is the exact opposite of what w does to the fluid:
+``F_w = -sum_f m_f a_f<-w`` (pressure and viscous parts), computed with the same formula.
+"""
+
+from __future__ import annotations
+
+import math
+
+from numba import njit, prange
+
+from ._jit import JIT, JIT_PARALLEL
+from .eos import _p_of_rho, _rho_of_p
+from .kernels import _gradshape, _shape
+from .nnps import _cell_of
+
+__all__: list[str] = []  # internal kernels; the public API is sphfsi.Simulation
+
+
+@njit(**JIT_PARALLEL)
+def _predict_state(rho, drho, v, a, m, half_dt, rho0, c0, gamma, eos, rho_pred, p, v_pred, vol):
+    """Predicted density/velocity at the end of a step, pressure (EOS) and volume m/rho."""
+    for i in prange(rho.shape[0]):
+        r = rho[i] + half_dt * drho[i]
+        rho_pred[i] = r
+        vol[i] = m[i] / r
+        p[i] = _p_of_rho(r, rho0, c0, gamma, eos)
+        for c in range(3):
+            v_pred[i, c] = v[i, c] + half_dt * a[i, c]
+
+
+@njit(**JIT_PARALLEL)
+def _wall_extrapolate(
+    xw, vw, aw, xf, vf, rhof, pf,
+    ox, oy, oz, inv, ncx, ncy, ncz, ns, csf, orderf,
+    h, alpha_k, kind, gx, gy, gz, rho0, c0, gamma, eos, mw,
+    pw, rhow, vtw, sumw, volw,
+):
+    """Adami 2012 pressure, density and no-slip velocity of every wall particle."""
+    r2max = 4.0 * h * h
+    invh = 1.0 / h
+    for w in prange(xw.shape[0]):
+        cx, cy, cz = _cell_of(xw, w, ox, oy, oz, inv, ncx, ncy, ncz)
+        x0 = xw[w, 0]
+        x1 = xw[w, 1]
+        x2 = xw[w, 2]
+        sw = 0.0
+        spw = 0.0
+        sr0 = 0.0
+        sr1 = 0.0
+        sr2 = 0.0
+        sv0 = 0.0
+        sv1 = 0.0
+        sv2 = 0.0
+        for z in range(max(cz - ns, 0), min(cz + ns + 1, ncz)):
+            for y in range(max(cy - ns, 0), min(cy + ns + 1, ncy)):
+                base = (z * ncy + y) * ncx
+                for kk in range(csf[base + max(cx - ns, 0)], csf[base + min(cx + ns, ncx - 1) + 1]):
+                    j = orderf[kk]
+                    d0 = x0 - xf[j, 0]
+                    d1 = x1 - xf[j, 1]
+                    d2 = x2 - xf[j, 2]
+                    r2 = d0 * d0 + d1 * d1 + d2 * d2
+                    if r2 >= r2max:
+                        continue
+                    wk = alpha_k * _shape(math.sqrt(r2) * invh, kind)
+                    sw += wk
+                    spw += pf[j] * wk
+                    rw = rhof[j] * wk
+                    sr0 += rw * d0
+                    sr1 += rw * d1
+                    sr2 += rw * d2
+                    sv0 += vf[j, 0] * wk
+                    sv1 += vf[j, 1] * wk
+                    sv2 += vf[j, 2] * wk
+        if sw > 0.0:
+            p = (spw + (gx - aw[w, 0]) * sr0 + (gy - aw[w, 1]) * sr1 + (gz - aw[w, 2]) * sr2) / sw
+            vtw[w, 0] = 2.0 * vw[w, 0] - sv0 / sw
+            vtw[w, 1] = 2.0 * vw[w, 1] - sv1 / sw
+            vtw[w, 2] = 2.0 * vw[w, 2] - sv2 / sw
+        else:
+            p = 0.0
+            vtw[w, 0] = vw[w, 0]
+            vtw[w, 1] = vw[w, 1]
+            vtw[w, 2] = vw[w, 2]
+        pw[w] = p
+        r = _rho_of_p(p, rho0, c0, gamma, eos)
+        rhow[w] = r
+        volw[w] = mw[w] / r
+        sumw[w] = sw
+
+
+@njit(**JIT_PARALLEL)
+def _fluid_rates(
+    xf, vf, rhof, pf, volf,
+    xw, vw, vtw, pw, volw, noslip,
+    ox, oy, oz, inv, ncx, ncy, ncz, ns, csf, orderf, csw, orderw,
+    h, alpha_k, kind, rho0, c0,
+    diff_kind, delta_coef, visc_kind, av_coef, mu2, gx, gy, gz,
+    acc, drho, accw,
+):
+    """Density rate and acceleration of every fluid particle (fluid + wall neighbours).
+
+    ``diff_kind``: 0 none, 1 Molteni-Colagrossi, 2 Fourtakas; ``delta_coef = delta h c0``.
+    ``visc_kind``: 0 artificial (``av_coef = alpha h c0 rho0``), 1 laminar (``mu2 = 2 rho0 nu``).
+    ``accw`` receives the wall part of ``acc`` (for force balance checks).
+    """
+    r2max = 4.0 * h * h
+    invh = 1.0 / h
+    ak = alpha_k * invh * invh
+    eta2 = 0.01 * h * h
+    hyd = rho0 / (c0 * c0)
+    for i in prange(xf.shape[0]):
+        cx, cy, cz = _cell_of(xf, i, ox, oy, oz, inv, ncx, ncy, ncz)
+        x0 = xf[i, 0]
+        x1 = xf[i, 1]
+        x2 = xf[i, 2]
+        v0 = vf[i, 0]
+        v1 = vf[i, 1]
+        v2 = vf[i, 2]
+        rhoi = rhof[i]
+        pi = pf[i]
+        inv_rhoi = 1.0 / rhoi
+        a0 = 0.0
+        a1 = 0.0
+        a2 = 0.0
+        dr = 0.0
+        dd = 0.0
+        for z in range(max(cz - ns, 0), min(cz + ns + 1, ncz)):
+            for y in range(max(cy - ns, 0), min(cy + ns + 1, ncy)):
+                base = (z * ncy + y) * ncx
+                for kk in range(csf[base + max(cx - ns, 0)], csf[base + min(cx + ns, ncx - 1) + 1]):
+                    j = orderf[kk]
+                    d0 = x0 - xf[j, 0]
+                    d1 = x1 - xf[j, 1]
+                    d2 = x2 - xf[j, 2]
+                    r2 = d0 * d0 + d1 * d1 + d2 * d2
+                    if r2 >= r2max or j == i:
+                        continue
+                    fac = ak * _gradshape(math.sqrt(r2) * invh, kind)
+                    vj = volf[j]
+                    u0 = v0 - vf[j, 0]
+                    u1 = v1 - vf[j, 1]
+                    u2 = v2 - vf[j, 2]
+                    udotd = u0 * d0 + u1 * d1 + u2 * d2
+                    # continuity: rho_i v_ij . grad W V_j
+                    dr += udotd * fac * vj
+                    if diff_kind != 0:
+                        drh = rhof[j] - rhoi
+                        if diff_kind == 2:
+                            drh += (gx * d0 + gy * d1 + gz * d2) * hyd
+                        # psi_ij . grad_i W_ij = 2 drh x_ji . x_ij fac / r^2 = -2 drh fac
+                        dd -= 2.0 * drh * fac * vj
+                    # m_j (p_i + p_j) / (rho_i rho_j) = V_j (p_i + p_j) / rho_i
+                    s = -vj * (pi + pf[j]) * inv_rhoi * fac
+                    if visc_kind == 0:
+                        s += av_coef * inv_rhoi * udotd / r2 * vj * fac
+                        a0 += s * d0
+                        a1 += s * d1
+                        a2 += s * d2
+                    else:
+                        lam = vj * mu2 * fac * r2 * inv_rhoi / (r2 + eta2)
+                        a0 += s * d0 + lam * u0
+                        a1 += s * d1 + lam * u1
+                        a2 += s * d2 + lam * u2
+        # wall neighbours
+        b0 = 0.0
+        b1 = 0.0
+        b2 = 0.0
+        for z in range(max(cz - ns, 0), min(cz + ns + 1, ncz)):
+            for y in range(max(cy - ns, 0), min(cy + ns + 1, ncy)):
+                base = (z * ncy + y) * ncx
+                for kk in range(csw[base + max(cx - ns, 0)], csw[base + min(cx + ns, ncx - 1) + 1]):
+                    j = orderw[kk]
+                    d0 = x0 - xw[j, 0]
+                    d1 = x1 - xw[j, 1]
+                    d2 = x2 - xw[j, 2]
+                    r2 = d0 * d0 + d1 * d1 + d2 * d2
+                    if r2 >= r2max:
+                        continue
+                    fac = ak * _gradshape(math.sqrt(r2) * invh, kind)
+                    vj = volw[j]
+                    # continuity with the wall's own velocity
+                    dr += ((v0 - vw[j, 0]) * d0 + (v1 - vw[j, 1]) * d1
+                           + (v2 - vw[j, 2]) * d2) * fac * vj
+                    s = -vj * (pi + pw[j]) * inv_rhoi * fac
+                    if noslip[j]:
+                        u0 = v0 - vtw[j, 0]
+                        u1 = v1 - vtw[j, 1]
+                        u2 = v2 - vtw[j, 2]
+                        if visc_kind == 0:
+                            udotd = u0 * d0 + u1 * d1 + u2 * d2
+                            s += av_coef * inv_rhoi * udotd / r2 * vj * fac
+                            b0 += s * d0
+                            b1 += s * d1
+                            b2 += s * d2
+                        else:
+                            lam = vj * mu2 * fac * r2 * inv_rhoi / (r2 + eta2)
+                            b0 += s * d0 + lam * u0
+                            b1 += s * d1 + lam * u1
+                            b2 += s * d2 + lam * u2
+                    else:
+                        b0 += s * d0
+                        b1 += s * d1
+                        b2 += s * d2
+        accw[i, 0] = b0
+        accw[i, 1] = b1
+        accw[i, 2] = b2
+        acc[i, 0] = a0 + b0 + gx
+        acc[i, 1] = a1 + b1 + gy
+        acc[i, 2] = a2 + b2 + gz
+        drho[i] = rhoi * dr + delta_coef * dd
+
+
+@njit(**JIT_PARALLEL)
+def _wall_forces(
+    xw, vtw, pw, volw, noslip, sumw, xf, vf, rhof, pf, mf,
+    ox, oy, oz, inv, ncx, ncy, ncz, ns, csf, orderf,
+    h, alpha_k, kind, visc_kind, av_coef, mu2,
+    fw,
+):
+    """Force (N, or N/m in 2D) of the fluid on every wall particle: minus the pair terms that
+    :func:`_fluid_rates` gives the fluid, times the fluid mass (Newton's third law)."""
+    r2max = 4.0 * h * h
+    invh = 1.0 / h
+    ak = alpha_k * invh * invh
+    eta2 = 0.01 * h * h
+    for w in prange(xw.shape[0]):
+        f0 = 0.0
+        f1 = 0.0
+        f2 = 0.0
+        if sumw[w] > 0.0:
+            cx, cy, cz = _cell_of(xw, w, ox, oy, oz, inv, ncx, ncy, ncz)
+            vj = volw[w]
+            for z in range(max(cz - ns, 0), min(cz + ns + 1, ncz)):
+                for y in range(max(cy - ns, 0), min(cy + ns + 1, ncy)):
+                    base = (z * ncy + y) * ncx
+                    k0 = csf[base + max(cx - ns, 0)]
+                    k1 = csf[base + min(cx + ns, ncx - 1) + 1]
+                    for kk in range(k0, k1):
+                        i = orderf[kk]
+                        d0 = xf[i, 0] - xw[w, 0]
+                        d1 = xf[i, 1] - xw[w, 1]
+                        d2 = xf[i, 2] - xw[w, 2]
+                        r2 = d0 * d0 + d1 * d1 + d2 * d2
+                        if r2 >= r2max:
+                            continue
+                        fac = ak * _gradshape(math.sqrt(r2) * invh, kind)
+                        inv_rhoi = 1.0 / rhof[i]
+                        s = -vj * (pf[i] + pw[w]) * inv_rhoi * fac
+                        if noslip[w]:
+                            u0 = vf[i, 0] - vtw[w, 0]
+                            u1 = vf[i, 1] - vtw[w, 1]
+                            u2 = vf[i, 2] - vtw[w, 2]
+                            if visc_kind == 0:
+                                udotd = u0 * d0 + u1 * d1 + u2 * d2
+                                s += av_coef * inv_rhoi * udotd / r2 * vj * fac
+                                f0 -= mf[i] * s * d0
+                                f1 -= mf[i] * s * d1
+                                f2 -= mf[i] * s * d2
+                            else:
+                                lam = vj * mu2 * fac * r2 * inv_rhoi / (r2 + eta2)
+                                f0 -= mf[i] * (s * d0 + lam * u0)
+                                f1 -= mf[i] * (s * d1 + lam * u1)
+                                f2 -= mf[i] * (s * d2 + lam * u2)
+                        else:
+                            f0 -= mf[i] * s * d0
+                            f1 -= mf[i] * s * d1
+                            f2 -= mf[i] * s * d2
+        fw[w, 0] = f0
+        fw[w, 1] = f1
+        fw[w, 2] = f2
+
+
+@njit(**JIT_PARALLEL)
+def _kick(v, a, rho, drho, half_dt):
+    """v += dt/2 a; rho += dt/2 drho."""
+    for i in prange(v.shape[0]):
+        for c in range(3):
+            v[i, c] += half_dt * a[i, c]
+        rho[i] += half_dt * drho[i]
+
+
+@njit(**JIT_PARALLEL)
+def _drift(x, v, dt):
+    """x += dt v."""
+    for i in prange(x.shape[0]):
+        for c in range(3):
+            x[i, c] += dt * v[i, c]
+
+
+@njit(**JIT)
+def _max_norms(v, a):
+    """(max |v|^2, max |a|^2) over particles."""
+    vm = 0.0
+    am = 0.0
+    for i in range(v.shape[0]):
+        s = v[i, 0] * v[i, 0] + v[i, 1] * v[i, 1] + v[i, 2] * v[i, 2]
+        if s > vm:
+            vm = s
+        s = a[i, 0] * a[i, 0] + a[i, 1] * a[i, 1] + a[i, 2] * a[i, 2]
+        if s > am:
+            am = s
+    return vm, am

@@ -1,0 +1,134 @@
+"""Particle geometry: lattices in boxes and polygons, dummy-wall layers, hydrostatic start.
+
+Lattice points sit at cell centres ``lo + dx (k + 1/2)``, so a box [lo, hi] filled at dx holds
+exactly its volume in particles and a wall drawn at the box boundary starts dx/2 outside.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from .eos import EOSName, density
+
+__all__ = ["lattice_box", "lattice_polygon", "box_walls", "hydrostatic_density", "wall_layers"]
+
+
+def _check_dx(dx: float) -> float:
+    if not (isinstance(dx, (int, float)) and math.isfinite(dx) and dx > 0):
+        raise ValueError(f"dx must be a positive finite spacing (m), got {dx!r}")
+    return float(dx)
+
+
+def _axis(lo: float, hi: float, dx: float) -> NDArray[np.float64]:
+    n = int(round((hi - lo) / dx))
+    return lo + dx * (np.arange(n) + 0.5)
+
+
+def lattice_box(lo: ArrayLike, hi: ArrayLike, dx: float) -> NDArray[np.float64]:
+    """Square/cubic lattice filling the box [lo, hi] (m) at spacing dx (m), shape (n, dim).
+
+    The box edges are rounded to whole multiples of dx.
+
+    Raises:
+        ValueError: lo/hi not of equal length 2 or 3, hi <= lo, dx <= 0.
+    """
+    dx = _check_dx(dx)
+    lo = np.asarray(lo, dtype=np.float64)
+    hi = np.asarray(hi, dtype=np.float64)
+    if lo.shape != hi.shape or lo.ndim != 1 or lo.shape[0] not in (2, 3):
+        raise ValueError(f"lo and hi must both have length 2 or 3, got {lo.shape}, {hi.shape}")
+    if np.any(hi - lo < dx * 0.5):
+        raise ValueError(f"hi - lo must be >= dx/2 in every direction, got {hi - lo}")
+    axes = [_axis(lo[c], hi[c], dx) for c in range(lo.shape[0])]
+    grids = np.meshgrid(*axes, indexing="ij")
+    return np.stack([g.ravel() for g in grids], axis=1)
+
+
+def _inside_polygon(pts: NDArray[np.float64], poly: NDArray[np.float64]) -> NDArray[np.bool_]:
+    """Even-odd rule (ray casting along +x)."""
+    x, y = pts[:, 0], pts[:, 1]
+    inside = np.zeros(pts.shape[0], dtype=bool)
+    n = poly.shape[0]
+    for k in range(n):
+        x1, y1 = poly[k]
+        x2, y2 = poly[(k + 1) % n]
+        cond = (y1 > y) != (y2 > y)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            xc = x1 + (y - y1) * (x2 - x1) / (y2 - y1)
+        inside ^= cond & (x < xc)
+    return inside
+
+
+def lattice_polygon(vertices: ArrayLike, dx: float) -> NDArray[np.float64]:
+    """Square lattice at spacing dx (m) of the points inside a 2D polygon (vertices (k, 2), m).
+
+    The lattice is aligned with the polygon's bounding box (points at ``min + dx (k + 1/2)``).
+    """
+    dx = _check_dx(dx)
+    poly = np.asarray(vertices, dtype=np.float64)
+    if poly.ndim != 2 or poly.shape[1] != 2 or poly.shape[0] < 3:
+        raise ValueError(f"vertices must have shape (k >= 3, 2), got {poly.shape}")
+    lo = poly.min(axis=0)
+    hi = poly.max(axis=0)
+    nx = int(math.ceil((hi[0] - lo[0]) / dx))
+    ny = int(math.ceil((hi[1] - lo[1]) / dx))
+    gx, gy = np.meshgrid(lo[0] + dx * (np.arange(nx) + 0.5), lo[1] + dx * (np.arange(ny) + 0.5),
+                         indexing="ij")
+    pts = np.stack([gx.ravel(), gy.ravel()], axis=1)
+    return pts[_inside_polygon(pts, poly)]
+
+
+def wall_layers(h: float, dx: float) -> int:
+    """Number of dummy layers covering one kernel support 2h: ceil(2h/dx)."""
+    return int(math.ceil(2.0 * h / _check_dx(dx) - 1e-9))
+
+
+def box_walls(
+    lo: ArrayLike, hi: ArrayLike, dx: float, n_layers: int, *, open_top: bool = True
+) -> NDArray[np.float64]:
+    """Dummy particles of a box tank around the inner region [lo, hi] (m), shape (n, dim).
+
+    Layers are at ``lo - dx (k + 1/2)`` and ``hi + dx (k + 1/2)``, ``k < n_layers``, including
+    the corners. The last axis is vertical; ``open_top`` leaves out the lid.
+
+    Raises:
+        ValueError: n_layers < 1 or bad box (see :func:`lattice_box`).
+    """
+    dx = _check_dx(dx)
+    if not (isinstance(n_layers, (int, np.integer)) and n_layers >= 1):
+        raise ValueError(f"n_layers must be an integer >= 1, got {n_layers!r}")
+    lo = np.asarray(lo, dtype=np.float64)
+    hi = np.asarray(hi, dtype=np.float64)
+    d = lo.shape[0]
+    ext = n_layers * dx
+    olo = lo - ext
+    ohi = hi + ext
+    if open_top:
+        ohi[d - 1] = hi[d - 1]
+    # align the outer lattice with the inner one
+    n_in = np.round((hi - lo) / dx).astype(int)
+    hi_r = lo + n_in * dx
+    ohi = np.where(np.arange(d) == d - 1, ohi, hi_r + ext) if open_top else hi_r + ext
+    if open_top:
+        ohi[d - 1] = hi_r[d - 1]
+    pts = lattice_box(olo, ohi, dx)
+    inner = np.all((pts > lo) & (pts < hi_r), axis=1)
+    return pts[~inner]
+
+
+def hydrostatic_density(
+    depth: ArrayLike, *, rho0: float, c0: float, g: float = 9.81, eos: EOSName = "tait",
+    gamma: float = 7.0,
+) -> NDArray[np.float64]:
+    """Density (kg/m^3) that puts still water in hydrostatic balance: EOS^-1(rho0 g depth).
+
+    Args:
+        depth: depth below the free surface (m), H - y.
+        rho0, c0: reference density (kg/m^3) and sound speed (m/s).
+        g: gravity magnitude (m/s^2).
+    """
+    depth = np.asarray(depth, dtype=np.float64)
+    return density(rho0 * g * depth, rho0=rho0, c0=c0, eos=eos, gamma=gamma)

@@ -1,0 +1,139 @@
+"""HDF5 particle output with an XDMF descriptor (opens in ParaView).
+
+Layout of ``<name>.h5``: one group per output ``/fluid/000000``, ``/fluid/000001``, ... with
+datasets ``x`` (n, 3) (m; z = 0 in 2D), ``v`` (n, 3) (m/s), ``p`` (Pa), ``rho`` (kg/m^3),
+``id``, and attributes ``t`` (s) and ``step``; walls likewise under ``/walls`` (positions,
+velocity, pressure) when ``walls=True``. ``<name>.xdmf`` is a temporal collection of
+Polyvertex grids rewritten after each output; the HDF5 file is flushed after each write, so
+an interrupted run keeps its data.
+"""
+
+from __future__ import annotations
+
+import logging
+import os
+from pathlib import Path
+
+import h5py
+import numpy as np
+
+__all__ = ["ParticleWriter"]
+
+log = logging.getLogger(__name__)
+
+
+class ParticleWriter:
+    """Write fluid (and optionally wall) particles every ``every`` seconds of simulated time.
+
+    Args:
+        path: output file stem or ``.h5`` path; the ``.xdmf`` goes beside it.
+        every: output interval (s) used by :meth:`maybe_write` (> 0), or None for every call.
+        walls: also write the wall particles.
+        enabled: False gives a writer that does nothing (non-root MPI ranks).
+    """
+
+    def __init__(self, path: str | os.PathLike, *, every: float | None = None, walls: bool = False,
+                 enabled: bool = True) -> None:
+        if every is not None and not every > 0:
+            raise ValueError(f"every must be > 0 (s) or None, got {every!r}")
+        p = Path(path)
+        if p.suffix != ".h5":
+            p = p.with_suffix(".h5")
+        self.h5_path = p
+        self.xdmf_path = p.with_suffix(".xdmf")
+        self.every = every
+        self.walls = walls
+        self.enabled = enabled
+        self._next_t: float | None = None
+        self._records: list[tuple[float, str, int, str | None, int]] = []
+        self._fh = h5py.File(p, "w") if enabled else None
+
+    def maybe_write(self, sim) -> bool:
+        """Write if the simulated time has reached the next output time; True if written."""
+        if self._next_t is None or self.every is None or sim.t >= self._next_t - 1e-12:
+            self.write(sim)
+            base = sim.t if self._next_t is None else self._next_t
+            self._next_t = base + (self.every or 0.0)
+            while self.every and self._next_t <= sim.t + 1e-12:
+                self._next_t += self.every
+            return True
+        return False
+
+    def write(self, sim) -> None:
+        """Write the current particles of ``sim`` and refresh the XDMF file."""
+        if not self.enabled:
+            return
+        k = len(self._records)
+        name = f"{k:06d}"
+        f = self._fh
+        g = f.create_group(f"fluid/{name}")
+        g.attrs["t"] = sim.t
+        g.attrs["step"] = sim.n_steps
+        g.create_dataset("x", data=sim._xf)
+        g.create_dataset("v", data=sim._vf)
+        g.create_dataset("p", data=np.asarray(sim.fluid.p))
+        g.create_dataset("rho", data=sim._rhof)
+        g.create_dataset("id", data=sim._idf)
+        wname = None
+        nw = 0
+        if self.walls and sim.n_wall:
+            gw = f.create_group(f"walls/{name}")
+            gw.create_dataset("x", data=sim._xw)
+            gw.create_dataset("v", data=sim._vw)
+            gw.create_dataset("p", data=sim._pw)
+            wname = name
+            nw = sim.n_wall
+        f.flush()
+        self._records.append((sim.t, name, sim.n_fluid, wname, nw))
+        self._write_xdmf()
+
+    def _write_xdmf(self) -> None:
+        h5 = self.h5_path.name
+
+        def grid(group, name, t, n, fields):
+            attrs = "".join(
+                f'<Attribute Name="{fname}" AttributeType="{kind}" Center="Node">'
+                f'<DataItem Dimensions="{n}{" 3" if kind == "Vector" else ""}" NumberType="{nt}" '
+                f'Precision="8" Format="HDF">{h5}:/{group}/{name}/{ds}</DataItem></Attribute>'
+                for fname, ds, kind, nt in fields
+            )
+            return (
+                f'<Grid Name="{group}_{name}" GridType="Uniform"><Time Value="{t:.10g}"/>'
+                f'<Topology TopologyType="Polyvertex" NumberOfElements="{n}"/>'
+                f'<Geometry GeometryType="XYZ"><DataItem Dimensions="{n} 3" NumberType="Float" '
+                f'Precision="8" Format="HDF">{h5}:/{group}/{name}/x</DataItem></Geometry>'
+                f"{attrs}</Grid>\n"
+            )
+
+        fluid_fields = [("velocity", "v", "Vector", "Float"), ("pressure", "p", "Scalar", "Float"),
+                        ("density", "rho", "Scalar", "Float"), ("id", "id", "Scalar", "Int")]
+        wall_fields = [("velocity", "v", "Vector", "Float"), ("pressure", "p", "Scalar", "Float")]
+        parts = ['<?xml version="1.0" ?>\n<Xdmf Version="3.0"><Domain>\n',
+                 '<Grid Name="fluid" GridType="Collection" CollectionType="Temporal">\n']
+        parts += [grid("fluid", nm, t, n, fluid_fields) for t, nm, n, _, _ in self._records]
+        parts.append("</Grid>\n")
+        if any(r[3] for r in self._records):
+            parts.append('<Grid Name="walls" GridType="Collection" CollectionType="Temporal">\n')
+            parts += [grid("walls", w, t, nw, wall_fields) for t, _, _, w, nw in self._records if w]
+            parts.append("</Grid>\n")
+        parts.append("</Domain></Xdmf>\n")
+        tmp = self.xdmf_path.with_suffix(".xdmf.tmp")
+        tmp.write_text("".join(parts))
+        os.replace(tmp, self.xdmf_path)
+
+    @property
+    def n_written(self) -> int:
+        """Number of outputs written."""
+        return len(self._records)
+
+    def close(self) -> None:
+        """Close the HDF5 file."""
+        if self._fh is not None:
+            self._fh.close()
+            self._fh = None
+
+    def __enter__(self) -> ParticleWriter:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()

@@ -1,0 +1,132 @@
+"""Slow, obviously correct NumPy O(N^2) versions of the jitted kernels (THEORY.md formulas)."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+
+def kernel_w(r, h, dim, kernel="wendland"):
+    q = np.asarray(r, dtype=float) / h
+    if kernel == "wendland":
+        a = 7 / (4 * math.pi * h**2) if dim == 2 else 21 / (16 * math.pi * h**3)
+        return np.where(q < 2, a * (1 - q / 2) ** 4 * (2 * q + 1), 0.0)
+    a = 10 / (7 * math.pi * h**2) if dim == 2 else 1 / (math.pi * h**3)
+    return np.where(q < 1, a * (1 - 1.5 * q**2 + 0.75 * q**3),
+                    np.where(q < 2, a * 0.25 * (2 - q) ** 3, 0.0))
+
+
+def kernel_dwdr(r, h, dim, kernel="wendland"):
+    """dW/dr by the analytic derivative of kernel_w's formula."""
+    q = np.asarray(r, dtype=float) / h
+    if kernel == "wendland":
+        a = 7 / (4 * math.pi * h**2) if dim == 2 else 21 / (16 * math.pi * h**3)
+        d = a * (-2 * (1 - q / 2) ** 3 * (2 * q + 1) + 2 * (1 - q / 2) ** 4)
+        return np.where(q < 2, d / h, 0.0)
+    a = 10 / (7 * math.pi * h**2) if dim == 2 else 1 / (math.pi * h**3)
+    d = np.where(q < 1, a * (-3 * q + 2.25 * q**2), np.where(q < 2, -0.75 * a * (2 - q) ** 2, 0.0))
+    return d / h
+
+
+def grad_w(xij, h, dim, kernel="wendland"):
+    r = np.linalg.norm(xij, axis=-1)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        f = np.where(r > 0, kernel_dwdr(r, h, dim, kernel) / r, 0.0)
+    return xij * f[..., None]
+
+
+def pairs(xi, xj, radius, same):
+    out = []
+    for i in range(len(xi)):
+        for j in range(len(xj)):
+            if same and i == j:
+                continue
+            if np.sum((xi[i] - xj[j]) ** 2) < radius**2:
+                out.append((i, j))
+    return set(out)
+
+
+def eos_p(rho, rho0, c0, eos="tait", gamma=7.0):
+    if eos == "tait":
+        return c0**2 * rho0 / gamma * ((rho / rho0) ** gamma - 1)
+    return c0**2 * (rho - rho0)
+
+
+def eos_rho(p, rho0, c0, eos="tait", gamma=7.0):
+    if eos == "tait":
+        b = c0**2 * rho0 / gamma
+        return rho0 * np.maximum(1 + p / b, 1e-3) ** (1 / gamma)
+    return rho0 + p / c0**2
+
+
+def adami(xw, vw, aw, xf, vf, rhof, pf, h, dim, g, kernel, rho0, c0, eos):
+    """Adami 2012 wall pressure, density and no-slip velocity, pair by pair."""
+    nw = len(xw)
+    pw = np.zeros(nw)
+    vt = np.array(vw, dtype=float)
+    sw = np.zeros(nw)
+    for w in range(nw):
+        d = xw[w] - xf  # x_wf
+        W = kernel_w(np.linalg.norm(d, axis=1), h, dim, kernel)
+        s = W.sum()
+        sw[w] = s
+        if s > 0:
+            pw[w] = (np.sum(pf * W) + np.dot(g - aw[w], np.sum(rhof[:, None] * d * W[:, None], 0))) / s
+            vt[w] = 2 * vw[w] - np.sum(vf * W[:, None], 0) / s
+    return pw, eos_rho(pw, rho0, c0, eos), vt, sw
+
+
+def fluid_rates(xf, vf, rhof, pf, mf, xw, vw, vtw, rhow, pw, mw, noslip, *, h, dim, kernel,
+                rho0, c0, delta, diffusion, viscosity, alpha, nu, g):
+    """dv/dt, drho/dt, the wall part of dv/dt and the force on each wall particle
+    (minus the fluid mass times what the wall gave it), with the formulas of THEORY.md."""
+    n = len(xf)
+    acc = np.tile(g, (n, 1)).astype(float)
+    accw = np.zeros((n, len(g)))
+    fw = np.zeros((len(xw), len(g)))
+    drho = np.zeros(n)
+    mu = rho0 * nu
+    for i in range(n):
+        for j in range(n):
+            if i == j:
+                continue
+            xij = xf[i] - xf[j]
+            r2 = xij @ xij
+            if r2 >= 4 * h * h:
+                continue
+            gw = grad_w(xij[None], h, dim, kernel)[0]
+            Vj = mf[j] / rhof[j]
+            vij = vf[i] - vf[j]
+            drho[i] += rhof[i] * (vij @ gw) * Vj
+            if diffusion != "none":
+                drh = rhof[j] - rhof[i]
+                if diffusion == "fourtakas":
+                    drh -= rho0 * (g @ (-xij)) / c0**2  # hydrostatic rho_j - rho_i
+                psi = 2 * drh * (-xij) / r2
+                drho[i] += delta * h * c0 * (psi @ gw) * Vj
+            acc[i] -= mf[j] * (pf[i] + pf[j]) / (rhof[i] * rhof[j]) * gw
+            if viscosity == "artificial":
+                pij = (vf[j] - vf[i]) @ (xf[j] - xf[i]) / r2
+                acc[i] += alpha * h * c0 * rho0 / rhof[i] * pij * gw * Vj
+            else:
+                acc[i] += mf[j] * 2 * mu * (xij @ gw) / (rhof[i] * rhof[j] * (r2 + 0.01 * h * h)) * vij
+        for w in range(len(xw)):
+            xiw = xf[i] - xw[w]
+            r2 = xiw @ xiw
+            if r2 >= 4 * h * h:
+                continue
+            gw = grad_w(xiw[None], h, dim, kernel)[0]
+            Vw = mw[w] / rhow[w]
+            drho[i] += rhof[i] * ((vf[i] - vw[w]) @ gw) * Vw
+            a = -mw[w] * (pf[i] + pw[w]) / (rhof[i] * rhow[w]) * gw
+            if noslip[w]:
+                viw = vf[i] - vtw[w]
+                if viscosity == "artificial":
+                    a = a + alpha * h * c0 * rho0 / rhof[i] * (viw @ xiw) / r2 * gw * Vw
+                else:
+                    a = a + mw[w] * 2 * mu * (xiw @ gw) / (rhof[i] * rhow[w] * (r2 + 0.01 * h * h)) * viw
+            acc[i] += a
+            accw[i] += a
+            fw[w] -= mf[i] * a
+    return acc, drho, accw, fw

@@ -1,0 +1,65 @@
+"""The jitted equations (Adami walls, fluid rates, wall forces) against O(N^2) NumPy oracles."""
+
+import numpy as np
+import pytest
+
+import sph_oracles as oracles
+from sph_systems import make_system
+
+CASES = [
+    dict(dim=2),
+    dict(dim=3),
+    dict(dim=2, kernel="cubic", eos="linear"),
+    dict(dim=2, diffusion="fourtakas", viscosity="laminar"),
+    dict(dim=3, diffusion="none", viscosity="laminar", kernel="cubic"),
+]
+
+
+def _oracle(sim):
+    cfg = sim.config
+    d = sim.dim
+    xf, vf, rhof, mf = sim._xf[:, :d], sim._vf[:, :d], sim._rhof, sim._mf
+    pf = oracles.eos_p(rhof, cfg.rho0, cfg.c0, cfg.eos)
+    xw, vw, aw = sim._xw[:, :d], sim._vw[:, :d], sim._aw[:, :d]
+    g = np.array(cfg.gravity)
+    pw, rhow, vtw, sw = oracles.adami(xw, vw, aw, xf, vf, rhof, pf, sim.h, d, g, cfg.kernel,
+                                      cfg.rho0, cfg.c0, cfg.eos)
+    acc, drho, accw, fw = oracles.fluid_rates(
+        xf, vf, rhof, pf, mf, xw, vw, vtw, rhow, pw, sim._mw, sim._noslip, h=sim.h, dim=d,
+        kernel=cfg.kernel, rho0=cfg.rho0, c0=cfg.c0, delta=cfg.delta,
+        diffusion=cfg.density_diffusion, viscosity=cfg.viscosity, alpha=cfg.alpha, nu=cfg.nu, g=g)
+    return dict(pw=pw, rhow=rhow, vtw=vtw, sw=sw, acc=acc, drho=drho, accw=accw, fw=fw, pf=pf)
+
+
+@pytest.mark.parametrize("case", CASES, ids=lambda c: "-".join(f"{v}" for v in c.values()))
+def test_rates_match_oracle(case):
+    sim = make_system(**case)
+    sim._evaluate(0.0)
+    ref = _oracle(sim)
+    d = sim.dim
+    rtol = 1e-9
+    assert np.count_nonzero(ref["sw"]) > 10  # walls really see fluid
+
+    def close(a, b, name):
+        scale = np.abs(b).max()
+        np.testing.assert_allclose(a, b, rtol=0, atol=rtol * scale, err_msg=name)
+
+    close(sim._pf, ref["pf"], "fluid pressure")
+    close(sim._sumw, ref["sw"], "sum W")
+    close(sim._pw, ref["pw"], "wall pressure")
+    close(sim._rhow, ref["rhow"], "wall density")
+    close(sim._vtw[:, :d], ref["vtw"], "wall no-slip velocity")
+    close(sim._af[:, :d], ref["acc"], "acceleration")
+    close(sim._drhof, ref["drho"], "density rate")
+    close(sim._accw[:, :d], ref["accw"], "wall part of acceleration")
+    close(sim._fw[:, :d], ref["fw"], "wall force")
+
+
+def test_adami_sign_still_water():
+    """Wall below still water: x_wf points down, g . x_wf > 0, so p_w > p_f (THEORY.md)."""
+    sim = make_system(dim=2, moving=False)
+    sim._vf[:] = 0.0
+    sim._rhof[:] = 1000.0
+    sim._evaluate(0.0)
+    has = sim._sumw > 0
+    assert np.all(sim._pw[has] > 0)
