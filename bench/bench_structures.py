@@ -3,7 +3,7 @@
 Meshes: 2D strips of about 2k and 20k triangles and a 3D tetrahedral box; St Venant-
 Kirchhoff (nonlinear: the explicit step re-assembles f_int(u), the implicit step assembles
 and factorises the tangent each Newton iteration), P1 displacement for the explicit step,
-P1 and P2 for the implicit one. Runs serially and on 2 ranks (it re-launches itself
+P1 and P2 for the implicit one; plus the linear-elastic explicit step (f_int = K u). Runs serially and on 2 ranks (it re-launches itself
 under ``mpirun -n 2``).
 
 Usage::
@@ -74,6 +74,18 @@ def _worker(names: list[str], quick: bool) -> list[dict]:
                "explicit_P1": {"dofs": s.V.dofmap.index_map.size_global * s.bs,
                                "s_per_step": t_exp, "f_int_assembly_s": t_fint,
                                "stable_dt_s": dt, "stable_dt_estimate_s": t_dt}}
+        # explicit, P1, linear elastic: f_int = K u (one sparse mat-vec per step)
+        s = S.Solid(sm, S.LinearElastic(1000.0, 1e7, 0.3), degree=1,
+                    integrator=S.CentralDifference(), bcs=bcs, gravity=g)
+        dt = s.stable_dt()
+        for _ in range(5):
+            s.advance(dt)
+        comm.Barrier()
+        t0 = time.perf_counter()
+        for _ in range(n):
+            s.advance(dt)
+        comm.Barrier()
+        rec["explicit_P1_linear"] = {"s_per_step": (time.perf_counter() - t0) / n}
         for degree in (1, 2) if name != "3d_box" else (1,):
             s = S.Solid(sm, mat, degree=degree, integrator=S.GeneralizedAlpha(rho_inf=0.9),
                         bcs=bcs, gravity=g)

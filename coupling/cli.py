@@ -101,7 +101,8 @@ def _cmd_run(args: argparse.Namespace) -> int:
 def _cmd_validate(args: argparse.Namespace) -> int:
     from coupling.validate import validate
 
-    ok = validate(args.cases or None, smoke=args.smoke, report=Path(args.report), out_root=Path(args.out))
+    ok = validate(args.cases or None, smoke=args.smoke, report=Path(args.report), out_root=Path(args.out),
+                  variants=not args.no_variants)
     return 0 if ok or not args.strict else 1
 
 
@@ -132,6 +133,7 @@ def _build_parser() -> argparse.ArgumentParser:
     s.add_argument("--report", default="docs/validation.md")
     s.add_argument("--out", default="runs/validation")
     s.add_argument("--strict", action="store_true", help="exit 1 when a check fails")
+    s.add_argument("--no-variants", action="store_true", help="skip the cases' variants (scheme comparison)")
     s.set_defaults(func=_cmd_validate)
     return p
 

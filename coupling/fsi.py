@@ -25,7 +25,16 @@ from coupling.params import param
 from coupling.protocol import DISPLACEMENT, KINEMATIC_DATA, VELOCITY
 from coupling.schemes import SCHEME_NAMES, CouplingScheme, coupling_scheme
 
-__all__ = ["CouplingParameters", "scheme_from", "coupled_simulation"]
+__all__ = ["CouplingParameters", "SCHEME_VARIANTS", "scheme_from", "coupled_simulation"]
+
+#: Every scheme/acceleration pair worth comparing on a case (``Case.variants``).
+SCHEME_VARIANTS: dict[str, dict[str, str]] = {
+    "explicit": {"scheme": "explicit"},
+    "serial-implicit + constant": {"scheme": "serial-implicit", "acceleration": "constant"},
+    "serial-implicit + aitken": {"scheme": "serial-implicit", "acceleration": "aitken"},
+    "serial-implicit + iqn-ils": {"scheme": "serial-implicit", "acceleration": "iqn-ils"},
+    "parallel-implicit + iqn-ils": {"scheme": "parallel-implicit", "acceleration": "iqn-ils"},
+}
 
 
 @dataclass(frozen=True)

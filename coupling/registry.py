@@ -40,6 +40,9 @@ class Case:
         plot: optional ``plot(run_dir: Path) -> list[Path]`` drawing PNGs vs the reference.
         smoke: overrides giving a CI-size run (seconds to a minute).
         validation: overrides giving the validation resolution of ``sphfsi validate``.
+        variants: named override sets (e.g. one per coupling scheme) that ``sphfsi
+            validate`` also runs, on top of ``validation``, for a comparison table.
+        variant_metrics: metric names (keys of ``metrics``) shown in that table.
     """
 
     name: str
@@ -49,6 +52,8 @@ class Case:
     plot: Callable[[Path], list[Path]] | None = None
     smoke: Mapping[str, Any] = dataclasses.field(default_factory=dict)
     validation: Mapping[str, Any] = dataclasses.field(default_factory=dict)
+    variants: Mapping[str, Mapping[str, Any]] = dataclasses.field(default_factory=dict)
+    variant_metrics: tuple[str, ...] = ()
 
 
 @dataclasses.dataclass(frozen=True)

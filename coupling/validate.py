@@ -26,8 +26,13 @@ def validate(
     smoke: bool = False,
     report: Path = Path("docs/validation.md"),
     out_root: Path = Path("runs/validation"),
+    variants: bool = True,
 ) -> bool:
-    """Run ``names`` (all cases when None) and write ``report``; True when every check passed."""
+    """Run ``names`` (all cases when None) and write ``report``; True when every check passed.
+
+    With ``variants``, each case's variants (e.g. every coupling scheme) are run too and
+    compared in a table; a variant that diverges is reported as such.
+    """
     cases = all_cases()
     names = list(names) if names else list(cases)
     for n in names:
@@ -37,6 +42,16 @@ def validate(
     for n in names:
         log.info("validate: %s", n)
         s = run_case(n, {}, out_root / n, smoke=smoke, validation=not smoke, progress=True)
+        if variants:
+            s["variants"] = {}
+            for vname, over in cases[n].variants.items():
+                log.info("validate: %s, variant %s", n, vname)
+                try:
+                    vs = run_case(n, dict(over), out_root / f"{n}--{vname}", smoke=smoke,
+                                  validation=not smoke, progress=True, plot=False)
+                except (FloatingPointError, RuntimeError) as e:  # a scheme that diverges
+                    vs = {"failed": f"{type(e).__name__}: {e}"}
+                s["variants"][vname] = vs
         summaries.append(s)
     write_report(summaries, report, smoke=smoke)
     return all(s["all_checks_passed"] for s in summaries)
@@ -75,6 +90,8 @@ def write_report(summaries: list[dict], report: Path, *, smoke: bool = False) ->
                 f"| {c['name']} | {c['value']:.4g} {c['unit'] if c['unit'] != '-' else ''} | {c['op']} {c['limit']:.4g} | "
                 f"{'pass' if c['passed'] else '**FAIL**'} | {c.get('note', '')} |"
             )
+        if s.get("variants"):
+            lines += _variant_table(s)
         for p in s.get("plots", []):
             p = Path(p)
             if p.exists():
@@ -83,3 +100,32 @@ def write_report(summaries: list[dict], report: Path, *, smoke: bool = False) ->
                 lines += ["", f"![{s['case']} {p.stem}]({fig_dir.name}/{dest.name})"]
     report.write_text("\n".join(lines) + "\n")
     log.info("validation report written to %s", report)
+
+
+def _fmt(v) -> str:
+    if isinstance(v, float):
+        return f"{v:.4g}"
+    return str(v)
+
+
+def _variant_table(s: dict) -> list[str]:
+    """Comparison table of a case's variants (wall time, windows, iterations, energy, errors)."""
+    from coupling.registry import get_case
+
+    names = get_case(s["case"]).variant_metrics
+    head = ["variant", "wall time (s)", "windows", "iterations/window", "energy mismatch (rel)",
+            *names]
+    lines = ["", "Variants (each the run above with the overrides its name says; see the case's "
+             "`variants`):", "", "| " + " | ".join(head) + " |",
+             "|" + "---|" * len(head)]
+    for vname, vs in s["variants"].items():
+        if "failed" in vs:
+            lines.append(f"| {vname} | diverged: {vs['failed'][:80]} |" + " |" * (len(head) - 2))
+            continue
+        m = vs.get("metrics", {})
+        c = m.get("coupling", {})
+        row = [vname, _fmt(vs["wall_time_s"]), _fmt(c.get("windows", "")),
+               _fmt(c.get("iterations_mean", "")), _fmt(c.get("mismatch_rel", "")),
+               *(_fmt(m.get(k, "")) for k in names)]
+        lines.append("| " + " | ".join(row) + " |")
+    return lines

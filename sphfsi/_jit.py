@@ -8,6 +8,9 @@ environment variable, not a hunt through the package:
   sums (a few ULP of difference between runs with different thread counts) and assumes
   no NaN/inf, which is why no kernel tests ``isnan`` inside a jitted loop.
 - ``SPHFSI_PARALLEL=0`` compiles the ``prange`` loops as plain serial loops.
+- ``error_model="numpy"``: a division by zero gives inf/NaN instead of raising, so the
+  pair loops carry no zero-test branches (the divergence check in ``Simulation.stable_dt``
+  catches non-finite states).
 - ``cache=True`` always: the kernels are compiled once per machine, not once per process
   (the test suite and the CLI would otherwise spend most of their time in LLVM).
 
@@ -21,15 +24,17 @@ import os
 
 import numpy as np
 
-__all__ = ["FASTMATH", "PARALLEL", "JIT", "JIT_PARALLEL", "FLOAT", "INT"]
+__all__ = ["FASTMATH", "PARALLEL", "JIT", "JIT_PARALLEL", "JIT_STRICT", "FLOAT", "INT"]
 
 FASTMATH: bool = os.environ.get("SPHFSI_FASTMATH", "1") != "0"
 PARALLEL: bool = os.environ.get("SPHFSI_PARALLEL", "1") != "0"
 
 #: Options for serial kernels.
-JIT: dict = {"cache": True, "fastmath": FASTMATH, "nogil": True}
+JIT: dict = {"cache": True, "fastmath": FASTMATH, "nogil": True, "error_model": "numpy"}
 #: Options for kernels with a ``prange`` loop over particles.
 JIT_PARALLEL: dict = {**JIT, "parallel": PARALLEL}
+#: Options for reductions that must see NaN/inf (divergence checks): never fast-math.
+JIT_STRICT: dict = {**JIT, "fastmath": False}
 
 FLOAT = np.float64
 INT = np.int64

@@ -56,7 +56,7 @@ class SPHConfig:
     kernel: KernelName = "wendland"
     eos: EOSName = "tait"
     gamma: float = 7.0
-    density_diffusion: DensityDiffusion = "molteni"
+    density_diffusion: DensityDiffusion = "fourtakas"
     delta: float = 0.1
     viscosity: Viscosity = "artificial"
     alpha: float = 0.02

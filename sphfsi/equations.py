@@ -34,9 +34,10 @@ from __future__ import annotations
 
 import math
 
+import numpy as np
 from numba import njit, prange
 
-from ._jit import JIT, JIT_PARALLEL
+from ._jit import JIT_PARALLEL, JIT_STRICT
 from .eos import _p_of_rho, _rho_of_p
 from .kernels import _gradshape, _shape
 from .nnps import _cell_of
@@ -316,16 +317,18 @@ def _drift(x, v, dt):
             x[i, c] += dt * v[i, c]
 
 
-@njit(**JIT)
+@njit(**JIT_STRICT)
 def _max_norms(v, a):
-    """(max |v|^2, max |a|^2) over particles."""
+    """(max |v|^2, max |a|^2) over particles; NaN if any value is NaN or infinite."""
     vm = 0.0
     am = 0.0
     for i in range(v.shape[0]):
         s = v[i, 0] * v[i, 0] + v[i, 1] * v[i, 1] + v[i, 2] * v[i, 2]
+        t = a[i, 0] * a[i, 0] + a[i, 1] * a[i, 1] + a[i, 2] * a[i, 2]
+        if not (s < np.inf and t < np.inf):  # also catches NaN
+            return np.nan, np.nan
         if s > vm:
             vm = s
-        s = a[i, 0] * a[i, 0] + a[i, 1] * a[i, 1] + a[i, 2] * a[i, 2]
-        if s > am:
-            am = s
+        if t > am:
+            am = t
     return vm, am

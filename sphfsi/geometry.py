@@ -23,14 +23,17 @@ def _check_dx(dx: float) -> float:
 
 
 def _axis(lo: float, hi: float, dx: float) -> NDArray[np.float64]:
-    n = int(round((hi - lo) / dx))
+    # the most whole cells that fit (never beyond hi: a lattice that overshoots a tank
+    # wall starts inside the wall's dummy layers)
+    n = max(1, int(math.floor((hi - lo) / dx + 1e-6)))
     return lo + dx * (np.arange(n) + 0.5)
 
 
 def lattice_box(lo: ArrayLike, hi: ArrayLike, dx: float) -> NDArray[np.float64]:
     """Square/cubic lattice filling the box [lo, hi] (m) at spacing dx (m), shape (n, dim).
 
-    The box edges are rounded to whole multiples of dx.
+    Points sit at ``lo + dx (k + 1/2)``, as many as fit: when a side is not a whole number of
+    dx, the lattice stops short of ``hi`` by less than dx (its particles never cross hi).
 
     Raises:
         ValueError: lo/hi not of equal length 2 or 3, hi <= lo, dx <= 0.
@@ -91,11 +94,13 @@ def box_walls(
 ) -> NDArray[np.float64]:
     """Dummy particles of a box tank around the inner region [lo, hi] (m), shape (n, dim).
 
-    Layers are at ``lo - dx (k + 1/2)`` and ``hi + dx (k + 1/2)``, ``k < n_layers``, including
-    the corners. The last axis is vertical; ``open_top`` leaves out the lid.
+    Each face gets ``n_layers`` layers at exactly ``dx (k + 1/2)`` outside it (also when the
+    box is not a whole number of dx), built as slabs that do not overlap: the slabs of the
+    first axis span the other axes including the corners, those of the second axis span the
+    first axis' interior, and so on. The last axis is vertical; ``open_top`` leaves out the lid.
 
     Raises:
-        ValueError: n_layers < 1 or bad box (see :func:`lattice_box`).
+        ValueError: n_layers < 1 or a bad box (see :func:`lattice_box`).
     """
     dx = _check_dx(dx)
     if not (isinstance(n_layers, (int, np.integer)) and n_layers >= 1):
@@ -103,20 +108,31 @@ def box_walls(
     lo = np.asarray(lo, dtype=np.float64)
     hi = np.asarray(hi, dtype=np.float64)
     d = lo.shape[0]
-    ext = n_layers * dx
-    olo = lo - ext
-    ohi = hi + ext
-    if open_top:
-        ohi[d - 1] = hi[d - 1]
-    # align the outer lattice with the inner one
-    n_in = np.round((hi - lo) / dx).astype(int)
-    hi_r = lo + n_in * dx
-    ohi = np.where(np.arange(d) == d - 1, ohi, hi_r + ext) if open_top else hi_r + ext
-    if open_top:
-        ohi[d - 1] = hi_r[d - 1]
-    pts = lattice_box(olo, ohi, dx)
-    inner = np.all((pts > lo) & (pts < hi_r), axis=1)
-    return pts[~inner]
+    if lo.shape != hi.shape or d not in (2, 3) or np.any(hi - lo < dx * 0.5):
+        raise ValueError(f"lo and hi must have length 2 or 3 with hi - lo >= dx/2, got {lo}, {hi}")
+    layers = dx * (np.arange(n_layers) + 0.5)
+    parts = []
+    for axis in range(d):
+        ranges = []
+        for c in range(d):
+            if c == axis:
+                continue
+            # interior points: a whole number of cells, spacing stretched by < dx/2 over
+            # the side so that they fill [lo, hi] exactly (the corners meet the faces)
+            n_c = max(1, int(round((hi[c] - lo[c]) / dx)))
+            inner = lo[c] + (hi[c] - lo[c]) / n_c * (np.arange(n_c) + 0.5)
+            if c < axis:  # that axis has its walls already: its interior only
+                ranges.append(inner)
+                continue
+            above = [] if (open_top and c == d - 1) else [hi[c] + layers]
+            ranges.append(np.concatenate([lo[c] - layers[::-1], inner, *above]))
+        faces = [lo[axis] - layers]
+        if not (open_top and axis == d - 1):
+            faces.append(hi[axis] + layers)
+        for f in faces:
+            grids = np.meshgrid(*(ranges[:axis] + [f] + ranges[axis:]), indexing="ij")
+            parts.append(np.stack([g.ravel() for g in grids], axis=1))
+    return np.concatenate(parts)
 
 
 def hydrostatic_density(

@@ -52,9 +52,18 @@ def _bbox(x, n, lo, hi):
 
 
 def make_grid(
-    arrays: list[NDArray[np.float64]], radius: float, dim: int, max_cells: int | None = None
+    arrays: list[NDArray[np.float64]],
+    radius: float,
+    dim: int,
+    max_cells: int | None = None,
+    clip: tuple[NDArray[np.float64], NDArray[np.float64]] | None = None,
 ) -> Grid:
-    """Grid of cells of size >= ``radius`` covering all positions in ``arrays`` ((n, 3) each)."""
+    """Grid of cells of size >= ``radius`` covering all positions in ``arrays`` ((n, 3) each).
+
+    With ``clip = (lo, hi)`` the grid covers at most that box: particles outside are binned
+    in the edge cells, which keeps every pair with at least one partner inside exact (a drop
+    that leaves the tank far behind only interacts with drops near it approximately).
+    """
     lo = np.full(3, np.inf)
     hi = np.full(3, -np.inf)
     for a in arrays:
@@ -63,6 +72,10 @@ def make_grid(
     if not np.all(np.isfinite(lo[:dim])):
         lo[:] = 0.0
         hi[:] = 0.0
+    if clip is not None:
+        lo = np.maximum(lo, clip[0])
+        hi = np.minimum(hi, clip[1])
+        hi = np.maximum(hi, lo)
     lo[dim:] = 0.0
     hi[dim:] = 0.0
     n_total = sum(a.shape[0] for a in arrays)
@@ -89,25 +102,35 @@ def _cell_of(x, k, ox, oy, oz, inv, ncx, ncy, ncz):
     return cx, cy, cz
 
 
+@njit(**JIT_PARALLEL)
+def _cell_ids(x, n, ox, oy, oz, inv, ncx, ncy, ncz, cell_id):
+    """Linear cell index of every particle (parallel)."""
+    for k in prange(n):
+        cx, cy, cz = _cell_of(x, k, ox, oy, oz, inv, ncx, ncy, ncz)
+        cell_id[k] = (cz * ncy + cy) * ncx + cx
+
+
 @njit(**JIT)
-def _bin(x, n, ox, oy, oz, inv, ncx, ncy, ncz, cell_start, order, cell_id):
-    """Counting sort of particles into cells; fills cell_start (ncells+1), order, cell_id."""
-    ncell = ncx * ncy * ncz
+def _count_sort(n, ncell, cell_id, cell_start, order, fill):
+    """Counting sort by cell id: cell_start (ncell + 1 offsets) and a stable order."""
     for c in range(ncell + 1):
         cell_start[c] = 0
     for k in range(n):
-        cx, cy, cz = _cell_of(x, k, ox, oy, oz, inv, ncx, ncy, ncz)
-        c = (cz * ncy + cy) * ncx + cx
-        cell_id[k] = c
-        cell_start[c + 1] += 1
+        cell_start[cell_id[k] + 1] += 1
     for c in range(ncell):
         cell_start[c + 1] += cell_start[c]
-    # stable scatter, using order as a cursor per cell through cell_start copy
-    fill = cell_start[:ncell].copy()
+    for c in range(ncell):
+        fill[c] = cell_start[c]
     for k in range(n):
         c = cell_id[k]
         order[fill[c]] = k
         fill[c] += 1
+
+
+def _bin(x, n, ox, oy, oz, inv, ncx, ncy, ncz, cell_start, order, cell_id, fill):
+    """Bin n particles: cell ids (parallel), then a serial counting sort."""
+    _cell_ids(x, n, ox, oy, oz, inv, ncx, ncy, ncz, cell_id)
+    _count_sort(n, ncx * ncy * ncz, cell_id, cell_start, order, fill)
 
 
 class CellList:
@@ -116,6 +139,7 @@ class CellList:
 
     def __init__(self) -> None:
         self.cell_start = np.zeros(1, dtype=np.int64)
+        self.fill = np.zeros(1, dtype=np.int64)
         self.order = np.zeros(0, dtype=np.int64)
         self.cell_id = np.zeros(0, dtype=np.int64)
 
@@ -124,12 +148,13 @@ class CellList:
         n = x.shape[0]
         if self.cell_start.shape[0] < grid.n_cells + 1:
             self.cell_start = np.zeros(int(grid.n_cells * 1.25) + 1, dtype=np.int64)
+            self.fill = np.zeros_like(self.cell_start)
         if self.order.shape[0] != n:
             self.order = np.zeros(n, dtype=np.int64)
             self.cell_id = np.zeros(n, dtype=np.int64)
         o = grid.origin
         _bin(x, n, o[0], o[1], o[2], 1.0 / grid.cell, *grid.shape, self.cell_start, self.order,
-             self.cell_id)
+             self.cell_id, self.fill)
 
 
 def bin_particles(grid: Grid, x: NDArray[np.float64]) -> CellList:

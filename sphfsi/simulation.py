@@ -121,7 +121,8 @@ class FluidView:
     """Read-only (n, dim) views of the fluid arrays (positions m, velocity m/s, density
     kg/m^3, pressure Pa, mass kg, ``ids`` the particle's index at creation). The arrays are
     stored in cell order, which changes every ``SPHConfig.resort_every`` steps; use ``ids``
-    to follow particles."""
+    to follow particles. The views are live (no copy) until the next re-sort replaces the
+    arrays: copy what you keep across steps."""
 
     def __init__(self, sim: Simulation) -> None:
         self._s = sim
@@ -224,6 +225,7 @@ class Simulation:
         self.n_steps = 0
         self._rates_valid = False
         self._grid: Grid | None = None
+        self._clip: tuple[NDArray, NDArray] | None = None
         self._walls_dirty = True
         self._clf = CellList()
         self._clw = CellList()
@@ -475,6 +477,10 @@ class Simulation:
         self._ensure_rates()
         cfg = self.config
         vm2, am2 = eq._max_norms(self._vf, self._af)
+        if not (math.isfinite(vm2) and math.isfinite(am2)):
+            raise FloatingPointError(
+                f"the fluid state is not finite at t = {self.t:.6g} s (step {self.n_steps}): "
+                "the run diverged; reduce cfl or dt, or check the set-up")
         h = self.h
         dt = h / (cfg.c0 + math.sqrt(vm2))
         if am2 > 0:
@@ -495,6 +501,7 @@ class Simulation:
         Raises:
             ValueError: ``dt`` not a positive finite number, or larger than the stable step
                 (the message gives the limit).
+            FloatingPointError: the state is no longer finite (the run diverged).
         """
         dt_max = self.stable_dt()
         if dt is None:
@@ -571,7 +578,8 @@ class Simulation:
         """Neighbour search, Adami walls, fluid rates and wall forces at the current positions."""
         cfg = self.config
         t0 = time.perf_counter()
-        grid = make_grid([self._xf, self._xw], cfg.support / self._ns, self.dim)
+        grid = make_grid([self._xf, self._xw], cfg.support / self._ns, self.dim,
+                         clip=self._clip_box())
         self._clf.build(grid, self._xf)
         if (self._walls_dirty or self._grid is None or grid.shape != self._grid.shape
                 or grid.cell != self._grid.cell or np.any(grid.origin != self._grid.origin)):
@@ -612,6 +620,18 @@ class Simulation:
                 self.h, self._alpha_k, self._kind, self._visc, av_coef, mu2, self._fw)
         self.timers["interactions"] += time.perf_counter() - t1
         self._rates_valid = True
+
+    def _clip_box(self):
+        """The walls' bounding box grown by half its size and 10 supports per side (None
+        without walls): splashes that leave it do not stretch the neighbour grid."""
+        if self.n_wall == 0:
+            return None
+        if self._walls_dirty or self._clip is None:
+            lo = self._xw.min(axis=0)
+            hi = self._xw.max(axis=0)
+            m = 0.5 * (hi - lo) + 10.0 * self.config.support
+            self._clip = (lo - m, hi + m)
+        return self._clip
 
     def wall_induced_fluid_force(self) -> NDArray[np.float64]:
         """``sum_f m_f a_f<-walls`` (dim,) at the latest evaluation: minus the total wall force."""

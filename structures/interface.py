@@ -130,7 +130,7 @@ class PointEvaluator:
             np.concatenate(vals) if vals else np.zeros(0),
         )
         allr, allc, allv = (np.concatenate(comm.allgather(a)) for a in loc)
-        keep = allv != 0.0
+        keep = np.abs(allv) > 1e-14  # basis values at nodes: round-off zeros dropped
         allr, allc, allv = allr[keep], allc[keep], allv[keep]
         self.dofs, col = np.unique(allc, return_inverse=True)
         self.dofs.setflags(write=False)
@@ -140,6 +140,13 @@ class PointEvaluator:
         self._own_pos = np.flatnonzero((self.dofs >= r0) & (self.dofs < r1))
         self._own_local = (self.dofs[self._own_pos] - r0).astype(np.int64)
         _log.debug("PointEvaluator: %d points, %d dofs", n, self.dofs.size)
+
+    @classmethod
+    def at_boundary(cls, solid, name: str) -> PointEvaluator:
+        """Evaluator at the dof coordinates of boundary ``name`` (N is then a 0/1 selection
+        of those dofs, plus neighbours with zero weight dropped)."""
+        _, x = solid.boundary_dofs(name)
+        return cls(solid, x)
 
     @property
     def n_points(self) -> int:

@@ -157,7 +157,8 @@ class GeneralizedAlpha:
 
     Args:
         rho_inf: high-frequency spectral radius ρ∞ ∈ [0, 1] (1: no numerical dissipation,
-            the trapezoidal rule). Ignored when all of alpha_m, alpha_f, beta, gamma are given.
+            the trapezoidal rule; the default 0.9 damps only unresolved modes, which keeps
+            nonlinear (SVK) runs stable where ρ∞ = 1 gains energy in the high modes). Ignored when all of alpha_m, alpha_f, beta, gamma are given.
         dt: largest step (s) one ``advance`` substep takes; None: one step per advance.
         alpha_m, alpha_f, beta, gamma: explicit parameters (all four or none); validated
             against the unconditional-stability conditions α_m ≤ α_f ≤ ½,
@@ -169,7 +170,7 @@ class GeneralizedAlpha:
             this many times nested (RuntimeError beyond).
     """
 
-    rho_inf: float = 1.0
+    rho_inf: float = 0.9
     dt: float | None = None
     alpha_m: float | None = None
     alpha_f: float | None = None
@@ -335,6 +336,7 @@ class Solid:
         self._work_local = 0.0  # this rank's share of W_ext; summed in energies()
         self._f_nodal = np.zeros(self.n_owned)
         self._newton_iterations: list[int] = []
+        self._K_lin = None  # constant stiffness of linear materials (explicit runs)
 
         self._build_bcs()
         self._build_forms()
@@ -452,8 +454,15 @@ class Solid:
         return f + self._f_nodal
 
     def _internal_force(self) -> np.ndarray:
-        """Owned part of f_int(u) (N), assembled into the preallocated vector (a view)."""
+        """Owned part of f_int(u) (N), assembled into the preallocated vector (a view).
+
+        Linear materials in explicit runs use f_int = K u with K assembled once (a sparse
+        mat-vec instead of an assembly).
+        """
         b = self._b_int
+        if self._K_lin is not None:
+            self._K_lin.mult(self.u.vector, b)
+            return b.array_r
         with b.localForm() as bl:
             bl.set(0.0)
         dolfinx.fem.petsc.assemble_vector(b, self._f_int)
@@ -480,6 +489,9 @@ class Solid:
         if np.any(mass <= 0):
             raise RuntimeError("internal: non-positive lumped mass")
         self._m_lumped = mass
+        if self.material.is_linear:
+            self._K_lin = dolfinx.fem.petsc.assemble_matrix(self._K)
+            self._K_lin.assemble()
         self._damp_form = None
         if self.damping is not None and self.damping.beta > 0:
             # β K v with the current tangent K, as a vector form (no matrix assembly)
@@ -558,7 +570,12 @@ class Solid:
         if self.damping is not None:
             if self.damping.alpha > 0:
                 f = f - self.damping.alpha * self._m_lumped * v_damp[: self.n_owned]
-            if self._damp_form is not None:
+            if self._damp_form is not None and self._K_lin is not None:
+                # v_damp is the solid's own velocity array (the explicit step updates it)
+                assert v_damp is self.v.x.array or np.shares_memory(v_damp, self.v.x.array)
+                self._K_lin.mult(self.v.vector, self._b_damp)
+                f = f - self.damping.beta * self._b_damp.array_r
+            elif self._damp_form is not None:
                 vtmp = self.v.x.array.copy()
                 self.v.x.array[:] = v_damp
                 b = self._b_damp

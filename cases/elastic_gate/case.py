@@ -27,7 +27,7 @@ from pathlib import Path
 
 import numpy as np
 
-from coupling.fsi import CouplingParameters, coupled_simulation
+from coupling.fsi import SCHEME_VARIANTS, CouplingParameters, coupled_simulation
 from coupling.params import param
 from coupling.registry import Case, check
 
@@ -41,6 +41,19 @@ REF = HERE / "reference"
 class Parameters(CouplingParameters):
     """Elastic gate; defaults are the experiment's (SI units)."""
 
+    scheme: str = param(
+        "serial-implicit", "-",
+        "coupling scheme (explicit staggering is unstable here: strong added mass)",
+        choices=("explicit", "serial-implicit", "parallel-implicit"),
+    )
+    solid_substeps: int = param(
+        50, "-", "minimum solid substeps per window; large so that the SPH step sets the window",
+        bounds=(1, 10000),
+    )
+    wall_acceleration: bool = param(
+        False, "-", "pass the solid's acceleration to the Adami wall pressure (noisy with an explicit solid)",
+        choices=(True, False),
+    )
     water_width: float = param(0.1, "m", "water column width (gate at x = water_width)", positive=True)
     water_height: float = param(0.14, "m", "initial water height", positive=True)
     gate_length: float = param(0.079, "m", "free length of the gate", positive=True)
@@ -250,6 +263,10 @@ CASE = Case(
     parameters=Parameters,
     run=run,
     plot=plot,
-    smoke={"dx": 0.0025, "t_end": 0.02, "output_every": 0.0, "tank_length": 0.3},
+    smoke={"dx": 0.002, "t_end": 0.01, "output_every": 0.0, "tank_length": 0.3},
     validation={"dx": 0.001},
+    # through the peak (0.15 s) at dx = 2 mm: a scheme comparison, not the validation
+    variants={k: {**v, "dx": 0.002, "t_end": 0.15, "output_every": 0.0}
+              for k, v in SCHEME_VARIANTS.items()},
+    variant_metrics=("peak_dx_m", "peak_dx_time_s", "rms_dx_over_peak"),
 )

@@ -26,7 +26,7 @@ from pathlib import Path
 
 import numpy as np
 
-from coupling.fsi import CouplingParameters, coupled_simulation
+from coupling.fsi import SCHEME_VARIANTS, CouplingParameters, coupled_simulation
 from coupling.params import param
 from coupling.registry import Case, check
 
@@ -66,20 +66,61 @@ class Parameters(CouplingParameters):
     material: str = param("linear", "-", "solid material law", choices=("linear", "svk", "neo-hookean"))
     rho_inf: float = param(1.0, "-", "generalised-alpha spectral radius", bounds=(0.0, 1.0))
     t_end: float = param(0.1, "s", "simulated time", positive=True)
+    settle_periods: float = param(
+        1.0, "-", "settling of the water on the rigid plate before t = 0, in acoustic periods 4H/c0",
+        bounds=(0.0, 20.0),
+    )
     average_from: float = param(
         0.5, "-", "mean deflection over t in [average_from t_end, t_end]", bounds=(0.0, 0.95)
     )
 
     def validate(self) -> None:
-        if self.dx > self.h_s:
+        # The plate's wall particles must cover the kernel support of the first fluid row
+        # (at dx/2 above the plate): layers at depth (k + 1/2) dx < 2h - dx/2.
+        needed = math.ceil(2 * self.h_factor - 1 - 1e-9)
+        if needed * self.dx > self.h_s + 1e-12:
             raise ValueError(
-                f"dx = {self.dx} m must not exceed the plate thickness h_s = {self.h_s} m "
-                "(the plate must hold at least one layer of wall particles)"
+                f"dx = {self.dx} m is too coarse for the plate thickness h_s = {self.h_s} m: "
+                f"with h_factor = {self.h_factor} the plate must hold {needed} layers of wall "
+                f"particles, so dx <= {self.h_s / needed:g} m"
             )
         if self.dx > min(self.L, self.H) / 4:
             raise ValueError(f"dx = {self.dx} m is too coarse for L = {self.L}, H = {self.H} m (need dx <= min(L, H)/4)")
         if self.mesh_size is not None and self.mesh_size > self.h_s:
             raise ValueError(f"mesh_size = {self.mesh_size} m must not exceed h_s = {self.h_s} m")
+
+
+def settle(sim, build, t_max: float):
+    """Kinetic damping: run the fluid on rigid walls and zero its velocity at every peak of
+    the kinetic energy, until ``t_max`` (s) of settling. Returns a fresh simulation at t = 0
+    built by ``build(x, rho, m)`` from the settled state, and a summary.
+
+    For the dominant (acoustic) mode started from rest, the first kinetic-energy peak comes
+    a quarter period later, at its equilibrium position; zeroing the velocity there removes
+    it. Reference: Cundall (1976), explicit finite-difference methods in geomechanics.
+    """
+    if t_max <= 0:
+        return sim, {"settle_time_s": 0.0, "settle_resets": 0}
+    wall = sim.walls["plate"]
+    x_w = sim.wall_positions("plate").copy()
+    zero = np.zeros_like(x_w)
+    resets, ke_max, t_settle = 0, 0.0, 0.0
+    ke_first = None
+    while t_settle < t_max:
+        sim.set_wall_state(wall.name, x_w, zero, zero)
+        t_settle += sim.step()
+        v = sim.fluid.v
+        ke = 0.5 * float(np.sum(sim.fluid.m * np.einsum("ij,ij->i", v, v)))
+        ke_max = max(ke_max, ke)
+        if ke_max > 0 and ke < 0.8 * ke_max:
+            ke_first = ke_max if ke_first is None else ke_first
+            resets += 1
+            sim = build(np.array(sim.fluid.x), np.array(sim.fluid.rho), np.array(sim.fluid.m))
+            ke_max = 0.0
+    info = {"settle_time_s": t_settle, "settle_resets": resets,
+            "settle_ke_first_peak_J": ke_first or 0.0, "settle_ke_last_J": ke_max}
+    log.info("settled for %.3g s with %d velocity resets", t_settle, resets)
+    return build(np.array(sim.fluid.x), np.array(sim.fluid.rho), np.array(sim.fluid.m)), info
 
 
 def static_references(p: Parameters) -> dict[str, float]:
@@ -121,9 +162,17 @@ def run(p: Parameters, out) -> dict:
                            gravity=(0.0, -p.g), density_diffusion=p.density_diffusion)
     fluid_x, walls_x, plate_x = geometry(p, cfg.wall_layers)
     rho = hydrostatic_density(p.H - fluid_x[:, 1], rho0=p.rho, c0=c0, g=p.g)
-    sim = sphfsi.Simulation(cfg, fluid_x, density=rho)
-    sim.add_wall("tank", walls_x)
-    sim.add_wall("plate", plate_x, kind="driven")
+
+    def build(x, density, mass=None):
+        s = sphfsi.Simulation(cfg, x, density=density, mass=mass)
+        s.add_wall("tank", walls_x)
+        s.add_wall("plate", plate_x, kind="driven")
+        return s
+
+    # The lattice start is out of discrete balance by a few % of the weight (kernel sums
+    # at h = 1.3 dx); let the water settle on the rigid plate first, so that the plate is
+    # loaded by water at rest ("gravity switched on at t = 0" for the plate alone).
+    sim, settle_info = settle(build(fluid_x, rho), build, p.settle_periods * 4 * p.H / c0)
 
     mesh_size = p.mesh_size if p.mesh_size is not None else p.h_s / 4
     sm = meshes.clamped_plate(p.L, p.h_s, mesh_size, origin=(0.0, -p.h_s), cell="quadrilateral")
@@ -172,6 +221,7 @@ def run(p: Parameters, out) -> dict:
         "rel_dev_euler_bernoulli": w_mean / refs["w_EB_m"] - 1.0,
         "fe_static_vs_timoshenko": w_fe / refs["w_T_m"] - 1.0,
         "oscillation_period_s": _period(t, w),
+        **settle_info,
         "coupling": csum,
     }
     work = max(abs(csum.get("fluid_work_J", 0.0)), abs(csum.get("solid_work_J", 0.0)), 1e-300)
@@ -180,7 +230,7 @@ def run(p: Parameters, out) -> dict:
               note="EB + shear term; 2D FE static solution is 0.7 % from it"),
         check("mean_deflection_rel_err_vs_static_fe", metrics["rel_err_static_fe"], 0.02),
         check("interface_energy_mismatch_rel", abs(csum.get("mismatch_J", 0.0)) / work, 0.05,
-              note="|fluid work - solid work| / work"),
+              note="abs(fluid work - solid work) / work"),
     ]
     return {
         "n_steps": sim.n_steps,
@@ -252,6 +302,8 @@ CASE = Case(
     parameters=Parameters,
     run=run,
     plot=plot,
-    smoke={"dx": 0.05, "t_end": 0.01, "H": 1.0, "mesh_size": 0.025},
+    smoke={"dx": 0.025, "t_end": 0.03, "H": 1.0},
     validation={"dx": 0.01, "t_end": 0.1},
+    variants={k: {**v, "dx": 0.02} for k, v in SCHEME_VARIANTS.items()},
+    variant_metrics=("mean_deflection_m", "rel_err_static_fe", "rel_err_timoshenko"),
 )

@@ -58,3 +58,18 @@ def test_binning_is_a_sorted_permutation():
 def test_bad_radius():
     with pytest.raises(ValueError, match="radius"):
         neighbour_pairs(np.zeros((3, 3)), None, 0.0)
+
+
+def test_clipped_grid_exact_inside():
+    """Pairs with a partner inside the clip box are found exactly; outliers sit in edge cells."""
+    rng = np.random.default_rng(5)
+    x = np.zeros((300, 3))
+    x[:, :2] = rng.uniform(0, 1, size=(300, 2))
+    x[:5, :2] = [[50.0, 1.0], [50.05, 1.0], [-30, -40], [0.5, 9.0], [1.05, 0.5]]
+    grid = make_grid([x], 0.1, 2, clip=(np.array([-0.2, -0.2, 0]), np.array([1.2, 1.2, 0])))
+    assert grid.n_cells <= 15 * 15
+    offs, nbr = neighbour_pairs(x, None, 0.1, grid)
+    got = _as_set(offs, nbr)
+    ref = oracles.pairs(x, x, 0.1, True)
+    inside = np.all((x[:, :2] > -0.2) & (x[:, :2] < 1.2), axis=1)
+    assert {p for p in got if inside[p[0]]} == {p for p in ref if inside[p[0]]}

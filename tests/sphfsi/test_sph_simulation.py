@@ -231,3 +231,11 @@ def test_inactive_wall_is_invisible():
     assert sim_a.fluid.v[left, 0].mean() < 0  # the water starts to flow out through the gap
     with pytest.raises(ValueError, match="shape"):
         sim_a.set_wall_active("piston", [True])
+
+
+def test_divergence_is_reported():
+    sim, _ = _tank()
+    sim.step()
+    sim._vf[3, 0] = np.nan
+    with pytest.raises(FloatingPointError, match="diverged"):
+        sim.step()

@@ -219,3 +219,18 @@ def test_prescribed_motion_moves_support_rigidly(strip, explicit):
     ux, vx = s.u.x.array[group[0][1]], s.v.x.array[group[0][1]]
     assert np.allclose(ux, V * 0.04, rtol=1e-12) and np.allclose(vx, V, rtol=1e-6)
     assert 0.8 < ev.point_displacement()[0, 0] / (V * 0.04) < 1.5
+
+
+@pytest.mark.parametrize("explicit", [False, True])
+def test_time_dependent_traction_quasi_static_ramp(strip, explicit):
+    """Axial traction ramped over 25 axial periods: the tip follows σ(t) L/E within 2 %
+    (the resolved bar wave lags by about L/(2c) = 5 ms, 1 % here)."""
+    s0, T = 1.0e4, 1.0
+    tr = S.Traction("free", lambda t: (s0 * min(t / T, 1.0), 0.0))
+    integ = S.CentralDifference() if explicit else S.GeneralizedAlpha(rho_inf=0.5)
+    s = _solid(strip, integ, tractions=[tr])
+    ev = S.PointEvaluator(s, strip.points["tip"][None])
+    s.advance(T / 2) if explicit else [s.advance(T / 100) for _ in range(50)]
+    ux = ev.point_displacement()[0, 0]
+    assert abs(ux / (0.5 * s0 * L / E) - 1) < 0.02
+    assert s.energies()["external_work_J"] > 0

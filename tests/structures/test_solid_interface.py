@@ -132,3 +132,11 @@ def test_points_slightly_outside_are_taken_within_tol():
     ev = S.PointEvaluator(s, pts, tol=1e-3)
     s.u.interpolate(lambda x: np.vstack([x[0], 2 * x[1]]))
     assert np.allclose(ev.point_displacement(), pts * [1, 2], atol=1e-12)  # linear: exact
+
+
+def test_evaluator_at_boundary_selects_its_dofs(rect):
+    s = S.Solid(rect, S.LinearElastic(1000.0, 1e6, 0.3), degree=2, bcs=[S.Clamped("left")])
+    ev = S.PointEvaluator.at_boundary(s, "right")
+    dofs, _ = s.boundary_dofs("right")
+    assert np.array_equal(np.sort(ev.dofs), np.sort(dofs))
+    assert np.allclose(np.sort(ev.N.toarray().max(axis=1)), 1.0)
