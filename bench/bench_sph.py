@@ -141,6 +141,32 @@ def bench_yardstick(threads: int, t_end: float, c0: float | None = None) -> dict
     }
 
 
+def parallel_probe(threads: list[int]) -> dict:
+    """Wall time of a trivially parallel numba loop per thread count: on a shared machine it
+    tells how many cores were really free during the benchmark."""
+    from numba import njit, prange
+
+    @njit(parallel=True)
+    def work(a):
+        s = np.zeros(a.shape[0])
+        for i in prange(a.shape[0]):
+            x = 0.0
+            for k in range(2000):
+                x += math.sin(a[i] + k)
+            s[i] = x
+        return s
+
+    a = np.random.default_rng(0).random(20000)
+    work(a)
+    out = {}
+    for t in threads:
+        numba.set_num_threads(t)
+        t0 = time.perf_counter()
+        work(a)
+        out[str(t)] = time.perf_counter() - t0
+    return {"wall_time_s_by_threads": out, "loadavg": _load()}
+
+
 def _fresh_state(p, c0):
     from cases.dam_break_2d.case import build
 
@@ -171,6 +197,7 @@ def main(argv: list[str] | None = None) -> int:
         "scaling": [],
         "yardstick": [],
     }
+    res["parallel_probe_before"] = parallel_probe(threads)
     for n in a.sizes:
         steps = a.steps or max(5, int(2_000_000 / n))
         for t in threads:
@@ -184,6 +211,7 @@ def main(argv: list[str] | None = None) -> int:
             print(json.dumps({k: r[k] for k in ("threads", "steps", "wall_time_s",
                                                 "within_yardstick")}), flush=True)
             res["yardstick"].append(r)
+    res["parallel_probe_after"] = parallel_probe(threads)
     a.out.mkdir(parents=True, exist_ok=True)
     tag = "quick" if a.quick else "full"
     path = a.out / f"bench_sph_{tag}.json"

@@ -13,7 +13,14 @@ Quick start::
 
 from .config import SPHConfig
 from .eos import density, pressure
-from .geometry import box_walls, hydrostatic_density, lattice_box, lattice_polygon, wall_layers
+from .geometry import (
+    box_walls,
+    hydrostatic_density,
+    lattice_box,
+    lattice_cell_volume,
+    lattice_polygon,
+    wall_layers,
+)
 from .kernels import Kernel
 from .probes import PressureProbes, pressure_at, surge_front, water_height
 from .simulation import FluidView, Simulation, State, WallSet
@@ -28,6 +35,7 @@ __all__ = [
     "pressure",
     "density",
     "lattice_box",
+    "lattice_cell_volume",
     "lattice_polygon",
     "box_walls",
     "wall_layers",

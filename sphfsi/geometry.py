@@ -13,7 +13,8 @@ from numpy.typing import ArrayLike, NDArray
 
 from .eos import EOSName, density
 
-__all__ = ["lattice_box", "lattice_polygon", "box_walls", "hydrostatic_density", "wall_layers"]
+__all__ = ["lattice_box", "lattice_cell_volume", "lattice_polygon", "box_walls",
+           "hydrostatic_density", "wall_layers"]
 
 
 def _check_dx(dx: float) -> float:
@@ -29,11 +30,16 @@ def _axis(lo: float, hi: float, dx: float) -> NDArray[np.float64]:
     return lo + dx * (np.arange(n) + 0.5)
 
 
-def lattice_box(lo: ArrayLike, hi: ArrayLike, dx: float) -> NDArray[np.float64]:
+def lattice_box(
+    lo: ArrayLike, hi: ArrayLike, dx: float, *, fit: bool = False
+) -> NDArray[np.float64]:
     """Square/cubic lattice filling the box [lo, hi] (m) at spacing dx (m), shape (n, dim).
 
     Points sit at ``lo + dx (k + 1/2)``, as many as fit: when a side is not a whole number of
     dx, the lattice stops short of ``hi`` by less than dx (its particles never cross hi).
+    With ``fit=True`` each side holds ``round((hi - lo)/dx)`` points at the stretched spacing
+    ``(hi - lo)/n`` instead, filling the box exactly (give the particles the mass of
+    :func:`lattice_cell_volume`).
 
     Raises:
         ValueError: lo/hi not of equal length 2 or 3, hi <= lo, dx <= 0.
@@ -45,9 +51,22 @@ def lattice_box(lo: ArrayLike, hi: ArrayLike, dx: float) -> NDArray[np.float64]:
         raise ValueError(f"lo and hi must both have length 2 or 3, got {lo.shape}, {hi.shape}")
     if np.any(hi - lo < dx * 0.5):
         raise ValueError(f"hi - lo must be >= dx/2 in every direction, got {hi - lo}")
-    axes = [_axis(lo[c], hi[c], dx) for c in range(lo.shape[0])]
+    if fit:
+        n = np.maximum(1, np.round((hi - lo) / dx)).astype(int)
+        axes = [lo[c] + (hi[c] - lo[c]) / n[c] * (np.arange(n[c]) + 0.5)
+                for c in range(lo.shape[0])]
+    else:
+        axes = [_axis(lo[c], hi[c], dx) for c in range(lo.shape[0])]
     grids = np.meshgrid(*axes, indexing="ij")
     return np.stack([g.ravel() for g in grids], axis=1)
+
+
+def lattice_cell_volume(lo: ArrayLike, hi: ArrayLike, dx: float) -> float:
+    """Volume (m^dim) of one cell of ``lattice_box(lo, hi, dx, fit=True)``."""
+    lo = np.asarray(lo, dtype=np.float64)
+    hi = np.asarray(hi, dtype=np.float64)
+    n = np.maximum(1, np.round((hi - lo) / _check_dx(dx)))
+    return float(np.prod((hi - lo) / n))
 
 
 def _inside_polygon(pts: NDArray[np.float64], poly: NDArray[np.float64]) -> NDArray[np.bool_]:

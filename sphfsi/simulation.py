@@ -651,8 +651,8 @@ class Simulation:
 
     # ------------------------------------------------------------------ checkpoints
     _STATE_ARRAYS = ("_xf", "_vf", "_rhof", "_mf", "_idf", "_af", "_drhof", "_xw", "_vw", "_aw",
-                     "_fw", "_fw_acc", "_pw", "_rhow", "_vtw", "_sumw", "_volw", "_accw", "_pf", "_active",
-                     "_rho_pred", "_v_pred", "_volf")
+                     "_fw", "_fw_acc", "_pw", "_rhow", "_vtw", "_sumw", "_volw", "_accw", "_pf",
+                     "_active", "_rho_pred", "_v_pred", "_volf")
 
     def save_state(self) -> State:
         """Immutable snapshot (copies) of everything that :meth:`step` changes."""

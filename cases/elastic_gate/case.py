@@ -9,11 +9,11 @@ experiment over 0–0.4 s: peak dx, its time, and the RMS errors of dx and dy no
 the experimental peaks.
 
 Material. The rubber's E is reported between 7.8 and 12 MPa; we use E = 12 MPa, ν = 0.4,
-ρ_s = 1100 kg/m³ (``E``, ``nu``, ``rho_s``), the values Antoci et al. identified for their
-own gate and used in their own simulation of the experiment, so the comparison is with the
-experimenters' material rather than a value tuned to the curve. The sensitivity to
-E = 10 MPa / ν = 0.49 is in ``docs/elastic_gate.md``. The rubber is modelled neo-Hookean
-(total Lagrangian, plane strain): tip rotations reach ~35°.
+ρ_s = 1100 kg/m³ (``E``, ``nu``, ``rho_s``), one of the two pairs in use, chosen before any
+run because at ν = 0.49 plane-strain rubber is nearly incompressible and a displacement-only
+element approaches volumetric locking. Not fitted to the metric; 10 MPa / 0.49 is the
+sensitivity run. The rubber is neo-Hookean (total Lagrangian, plane strain): the tip
+rotates by ~35°.
 
 Sequence: Parameters → Geometry → Fluid → Structure → Coupling → Run → Post-process.
 """
@@ -65,11 +65,14 @@ class Parameters(CouplingParameters):
     rho_s: float = param(1100.0, "kg/m^3", "rubber density", positive=True)
     rho: float = param(1000.0, "kg/m^3", "water density", positive=True)
     g: float = param(9.81, "m/s^2", "gravity", bounds=(0.0, 100.0))
-    dx: float = param(0.001, "m", "particle spacing", positive=True)
-    h_factor: float = param(1.3, "-", "smoothing length h / dx", bounds=(1.0, 3.0))
+    dx: float = param(0.002, "m", "particle spacing (validation: 0.001)", positive=True)
+    h_factor: float = param(
+        1.5, "-", "smoothing length h / dx (1.5: consistent lattice pressure gradient, docs/sph.md)",
+        bounds=(1.0, 3.0),
+    )
     c0: float = param(20.0, "m/s", "numerical sound speed (>= 10 sqrt(2 g H) = 16.6 m/s)", positive=True)
     alpha: float = param(0.02, "-", "artificial viscosity coefficient", bounds=(0.0, 1.0))
-    density_diffusion: str = param("molteni", "-", "delta-SPH density diffusion",
+    density_diffusion: str = param("fourtakas", "-", "delta-SPH density diffusion",
                                    choices=("molteni", "fourtakas", "none"))
     mesh_size: float | None = param(None, "m", "solid element size; gate_thickness / 4 when none",
                                     positive=True, optional=True)

@@ -52,7 +52,10 @@ class Parameters(CouplingParameters):
     rho: float = param(1000.0, "kg/m^3", "water density", positive=True)
     g: float = param(9.81, "m/s^2", "gravity", bounds=(0.0, 100.0))
     dx: float = param(0.02, "m", "particle spacing", positive=True)
-    h_factor: float = param(1.3, "-", "smoothing length h / dx", bounds=(1.0, 3.0))
+    h_factor: float = param(
+        1.5, "-", "smoothing length h / dx (1.5: consistent lattice pressure gradient, docs/sph.md)",
+        bounds=(1.0, 3.0),
+    )
     c0: float | None = param(
         None, "m/s", "numerical sound speed; 10 sqrt(g H) when none", positive=True, optional=True
     )
@@ -209,8 +212,14 @@ def run(p: Parameters, out) -> dict:
     # 7. Post-process ------------------------------------------------------------------
     t = np.array([r[0] for r in rows])
     w = np.array([r[1] for r in rows])
-    sel = t >= p.average_from * p.t_end
-    w_mean = -float(np.mean(w[sel])) if np.any(sel) else float("nan")
+    # Mean over a whole number of oscillation periods ending at t_end (a partial period
+    # biases the mean by up to amplitude / (2 pi n_periods)).
+    period = _period(t, w)
+    span = (1.0 - p.average_from) * p.t_end
+    if math.isfinite(period) and period < span:
+        span = math.floor(span / period) * period
+    sel = t >= t[-1] - span - 1e-15
+    w_mean = -_time_mean(t[sel], w[sel]) if np.count_nonzero(sel) > 1 else float("nan")
     metrics = {
         **refs,
         "w_static_fe_m": w_fe,
@@ -220,7 +229,8 @@ def run(p: Parameters, out) -> dict:
         "rel_err_static_fe": abs(w_mean / w_fe - 1.0),
         "rel_dev_euler_bernoulli": w_mean / refs["w_EB_m"] - 1.0,
         "fe_static_vs_timoshenko": w_fe / refs["w_T_m"] - 1.0,
-        "oscillation_period_s": _period(t, w),
+        "oscillation_period_s": period,
+        "averaged_over_s": span,
         **settle_info,
         "coupling": csum,
     }
@@ -251,6 +261,11 @@ def _static_fe_deflection(p: Parameters, sm, mat) -> float:
     s.solve_static()
     ev = PointEvaluator(s, np.array([[0.5 * p.L, -0.5 * p.h_s]]))
     return -float(ev.point_displacement()[0, 1])
+
+
+def _time_mean(t: np.ndarray, w: np.ndarray) -> float:
+    """Time average (trapezoidal) of samples w(t) on a possibly non-uniform grid."""
+    return float(np.trapz(w, t) / (t[-1] - t[0]))
 
 
 def _period(t: np.ndarray, w: np.ndarray) -> float:

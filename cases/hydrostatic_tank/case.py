@@ -54,7 +54,8 @@ class Parameters:
 
     def validate(self) -> None:
         if self.dx > min(self.H, self.W) / 8:
-            raise ValueError(f"dx = {self.dx} m must be <= min(H, W)/8 = {min(self.H, self.W) / 8} m")
+            lim = min(self.H, self.W) / 8
+            raise ValueError(f"dx = {self.dx} m must be <= min(H, W)/8 = {lim} m")
 
 
 # 2. Geometry and 3. Fluid --------------------------------------------------------------
@@ -118,7 +119,8 @@ def run(p: Parameters, out) -> dict:
             break
         dt = sim.step(min(sim.stable_dt(), p.t_end - sim.t))
         x = sim.fluid.x
-        crossed = max(crossed, int(np.count_nonzero((x[:, 0] < 0) | (x[:, 0] > p.W) | (x[:, 1] < 0))))
+        outside = (x[:, 0] < 0) | (x[:, 0] > p.W) | (x[:, 1] < 0)
+        crossed = max(crossed, int(np.count_nonzero(outside)))
         prog.update(sim.t, dt, sim.n_steps)
     prog.close()
     if writer is not None:

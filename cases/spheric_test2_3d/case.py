@@ -77,11 +77,12 @@ def build(p: Parameters) -> sphfsi.Simulation:
     cfg = sphfsi.SPHConfig(dim=3, dx=p.dx, c0=c0, rho0=p.rho0, h_factor=p.h_factor,
                            gravity=(0.0, 0.0, -p.g), slip=p.slip,
                            density_diffusion=p.density_diffusion, alpha=p.alpha)
-    fluid = sphfsi.lattice_box([WATER_X0, 0.0, 0.0], [TANK[0], TANK[1], p.H], p.dx)
-    # the lattice holds the whole layers of dx that fit below H: balance its own surface
-    surface = fluid[:, 2].max() + 0.5 * p.dx
-    rho = sphfsi.hydrostatic_density(surface - fluid[:, 2], rho0=p.rho0, c0=c0, g=p.g)
-    sim = sphfsi.Simulation(cfg, fluid, density=rho)
+    # the reservoir is not a whole number of dx: stretch the lattice to fill it exactly
+    lo, hi = [WATER_X0, 0.0, 0.0], [TANK[0], TANK[1], p.H]
+    fluid = sphfsi.lattice_box(lo, hi, p.dx, fit=True)
+    rho = sphfsi.hydrostatic_density(p.H - fluid[:, 2], rho0=p.rho0, c0=c0, g=p.g)
+    sim = sphfsi.Simulation(cfg, fluid, density=rho,
+                            mass=rho * sphfsi.lattice_cell_volume(lo, hi, p.dx))
     sim.add_wall("tank", sphfsi.box_walls([0.0, 0.0, 0.0], list(TANK), p.dx, cfg.wall_layers))
     # the box: dummy particles filling it (it is thinner than 2 x 3 layers), on the floor
     box = sphfsi.lattice_box(list(BOX_LO), list(BOX_HI), p.dx)

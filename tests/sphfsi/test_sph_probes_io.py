@@ -112,3 +112,13 @@ def test_geometry_helpers():
     assert len(w3) == 14 * 14 * 12 - 10 * 10 * 10
     with pytest.raises(ValueError, match="dx"):
         sphfsi.lattice_box([0, 0], [1, 1], 0.0)
+    # a side that is not a whole number of dx: never beyond hi, or exactly filled with fit
+    odd = sphfsi.lattice_box([0, 0], [1.0, 0.55], 0.04)
+    assert odd[:, 1].max() + 0.02 <= 0.55 and odd.shape == (25 * 13, 2)
+    fit = sphfsi.lattice_box([0, 0], [1.0, 0.55], 0.04, fit=True)
+    vol = sphfsi.lattice_cell_volume([0, 0], [1.0, 0.55], 0.04)
+    assert len(fit) * vol == pytest.approx(0.55)
+    assert fit[:, 1].max() + 0.5 * 0.55 / 14 == pytest.approx(0.55)
+    # walls sit dx/2 outside each face even when the box is not a whole number of dx
+    w = sphfsi.box_walls([0, 0], [1.03, 0.55], 0.1, 3)
+    assert np.min(np.abs(w[w[:, 0] > 1.03, 0] - 1.03)) == pytest.approx(0.05)

@@ -1,0 +1,78 @@
+"""Benchmark of the coupled elastic gate (Antoci 2007) -> JSON.
+
+Runs ``elastic-gate`` through the same path as ``sphfsi run`` and records the wall time of
+the whole run and its split: fluid (SPH steps), solid (dolfinx steps), mapping (N u and
+Nᵀ F) and scheme (bookkeeping, acceleration, checkpoints), plus windows, iterations and
+throughput. Target (issue): mapping + scheme under 10 % of the step time; the whole 0.4 s
+at dx = 1 mm under 10 minutes on 2 cores.
+
+Usage::
+
+    python bench/bench_elastic_gate.py [--dx 0.001] [--t-end 0.4] [--threads 2]
+                                       [--out bench/results/bench_elastic_gate.json]
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import pathlib
+import platform
+import sys
+import tempfile
+import time
+
+ROOT = pathlib.Path(__file__).resolve().parents[1]
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--dx", type=float, default=0.001, help="particle spacing (m)")
+    ap.add_argument("--t-end", type=float, default=0.4, help="simulated time (s)")
+    ap.add_argument("--threads", type=int, default=2, help="numba threads")
+    ap.add_argument("--scheme", default="serial-implicit")
+    ap.add_argument("--out", default=str(ROOT / "bench" / "results" / "bench_elastic_gate.json"))
+    args = ap.parse_args(argv)
+    os.environ["NUMBA_NUM_THREADS"] = str(args.threads)
+
+    from coupling.registry import run_case
+
+    with tempfile.TemporaryDirectory() as tmp:
+        t0 = time.perf_counter()
+        s = run_case("elastic-gate", {"dx": args.dx, "t_end": args.t_end, "output_every": 0.0,
+                                      "scheme": args.scheme}, pathlib.Path(tmp) / "run",
+                     progress=sys.stderr.isatty(), plot=False)
+        wall = time.perf_counter() - t0
+    c = s["metrics"]["coupling"]
+    split = {k: c[f"time_{k}_s"] for k in ("fluid", "solid", "mapping", "scheme")}
+    total = sum(split.values())
+    result = {
+        "benchmark": "elastic-gate",
+        "machine": {"cpus": os.cpu_count(), "python": platform.python_version(),
+                    "numba_threads": args.threads, "load_avg_1min_at_end": os.getloadavg()[0]},
+        "dx_m": args.dx,
+        "t_end_s": args.t_end,
+        "scheme": args.scheme,
+        "n_fluid_particles": s["n_fluid_particles"],
+        "n_wall_particles": s["n_wall_particles"],
+        "windows": c["windows"],
+        "iterations_mean": c["iterations_mean"],
+        "sph_steps": s["n_steps"],
+        "wall_time_s": wall,
+        "coupled_run_time_s": c["wall_time_s"],
+        "split_s": split,
+        "split_fraction": {k: v / total for k, v in split.items()},
+        "mapping_plus_scheme_fraction": (split["mapping"] + split["scheme"]) / total,
+        "particle_steps_per_s": s["particle_steps_per_s"],
+        "metrics": {k: v for k, v in s["metrics"].items() if k != "coupling"},
+    }
+    out = pathlib.Path(args.out)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    out.write_text(json.dumps(result, indent=2) + "\n")
+    print(json.dumps({k: result[k] for k in ("wall_time_s", "split_fraction", "windows")}, indent=2))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
