@@ -182,6 +182,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--no-yardstick", action="store_true")
     ap.add_argument("--quick", action="store_true")
     ap.add_argument("--out", type=Path, default=ROOT / "bench" / "results")
+    ap.add_argument("--tag", default=None, help="output name bench_sph_<tag>.json")
     a = ap.parse_args(argv)
     if a.quick:
         a.sizes, a.t_end = [25_000], 0.02
@@ -213,7 +214,7 @@ def main(argv: list[str] | None = None) -> int:
             res["yardstick"].append(r)
     res["parallel_probe_after"] = parallel_probe(threads)
     a.out.mkdir(parents=True, exist_ok=True)
-    tag = "quick" if a.quick else "full"
+    tag = a.tag or ("quick" if a.quick else "full")
     path = a.out / f"bench_sph_{tag}.json"
     tmp = path.with_suffix(".json.tmp")
     tmp.write_text(json.dumps(res, indent=2) + "\n")

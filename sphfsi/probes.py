@@ -20,14 +20,21 @@ def _kernel(sim) -> Kernel:
     return Kernel(sim.config.kernel, sim.dim, sim.h)
 
 
-def pressure_at(sim, points: ArrayLike, *, hydrostatic: bool = True) -> NDArray[np.float64]:
+def pressure_at(
+    sim,
+    points: ArrayLike,
+    *,
+    hydrostatic: bool = True,
+    frame_acceleration: ArrayLike | None = None,
+) -> NDArray[np.float64]:
     """Kernel-weighted fluid pressure (Pa) at points (k, dim) (m), also on a wall face.
 
-    ``p(x0) = sum_f [p_f + rho_f g . (x0 - x_f)] W(x0 - x_f) V_f / sum_f W(x0 - x_f) V_f``:
-    a Shepard average over the fluid particles within 2h, with the body-force correction of
-    Adami et al. (2012, JCP 231:7057) so that a point on a wall below still water reads
-    rho g depth exactly (``hydrostatic=False`` drops the correction). A point with no fluid
-    within 2h reads 0 (dry).
+    ``p(x0) = sum_f [p_f + rho_f (g - a) . (x0 - x_f)] W V_f / sum_f W V_f`` with
+    ``W = W(x0 - x_f)``: a Shepard average over the fluid particles within 2h, with the
+    body-force correction of Adami et al. (2012, JCP 231:7057), so that a point on a wall
+    below still water reads rho g depth exactly. ``frame_acceleration`` a (dim,) (m/s^2) is
+    the acceleration of a sensor on a moving wall (zero if None); ``hydrostatic=False`` drops
+    the correction. A point with no fluid within 2h reads 0 (dry).
     """
     pts = np.atleast_2d(np.asarray(points, dtype=np.float64))
     if pts.shape[1] != sim.dim:
@@ -37,7 +44,12 @@ def pressure_at(sim, points: ArrayLike, *, hydrostatic: bool = True) -> NDArray[
     p = sim.fluid.p
     rho = sim.fluid.rho
     vol = sim.fluid.m / rho
-    g = np.asarray(sim.config.gravity)
+    g = np.asarray(sim.config.gravity, dtype=np.float64)
+    if frame_acceleration is not None:
+        fa = np.asarray(frame_acceleration, dtype=np.float64)
+        if fa.shape != g.shape:
+            raise ValueError(f"frame_acceleration must have shape {g.shape}, got {fa.shape}")
+        g = g - fa
     r2max = k.radius**2
     out = np.zeros(pts.shape[0])
     for n, x0 in enumerate(pts):

@@ -8,7 +8,8 @@ x = 0.8035/0.7635/0.7235/0.6835 m); water heights H1-H4 at x = 0.496/0.992/1.488
 y = 0.5 m. Reference: the experiment (EXP; Kleefsman et al. 2005, JCP 206:363,
 doi:10.1016/j.jcp.2004.12.007; SPHERIC Test 2, Issa & Violeau 2006).
 
-Judged (coarse resolution: dx = 0.04 m gives 4 particles over the box height): the water
+Judged (coarse resolution: dx = 0.04 m gives 4 particles over the box height; the reservoir
+is filled with a lattice stretched to fit it exactly): the water
 heights by RMS over t in [0, t_end] (m), the front-face pressures P1 and P3 by arrival time
 (first t with p >= 1 kPa), mean over t in [0.6, 1.2] s (after the impact, the "plateau") and
 impulse over [0, t_end].

@@ -97,6 +97,13 @@ def test_particle_writer_hdf5_xdmf(tmp_path):
     assert len(grids[0].findall("Grid")) == n
     names = {a.get("Name") for a in grids[0].find("Grid").findall("Attribute")}
     assert {"velocity", "pressure", "density"} <= names
+    # every DataItem points at an HDF5 dataset of the declared shape
+    with h5py.File(tmp_path / "particles.h5") as f:
+        for item in root.iter("DataItem"):
+            fname, path = item.text.split(":")
+            assert fname == "particles.h5"
+            dims = tuple(int(d) for d in item.get("Dimensions").split())
+            assert f[path].shape == dims
 
 
 def test_geometry_helpers():

@@ -239,3 +239,62 @@ def test_divergence_is_reported():
     sim._vf[3, 0] = np.nan
     with pytest.raises(FloatingPointError, match="diverged"):
         sim.step()
+
+
+def test_free_fall_is_exact():
+    """One particle, no neighbours: kick-drift-kick integrates constant gravity exactly."""
+    cfg = sphfsi.SPHConfig(dim=2, dx=0.01, c0=10.0)
+    sim = sphfsi.Simulation(cfg, [[0.0, 1.0]], velocity=[[0.3, 0.0]])
+    sim.run(0.2)
+    t = sim.t
+    np.testing.assert_allclose(sim.fluid.x[0], [0.3 * t, 1.0 - 0.5 * 9.81 * t * t], rtol=1e-12)
+    np.testing.assert_allclose(sim.fluid.v[0], [0.3, -9.81 * t], rtol=1e-12)
+
+
+@pytest.mark.parametrize("kind", ["prescribed", "driven"])
+def test_accelerating_tank_feels_g_plus_a(kind):
+    """Still water in a tank accelerating upward at a: the bottom pressure is rho (g + a) H.
+
+    Checks the (g - a_w) term of Adami's extrapolation through both moving-wall APIs: over
+    t in [0.1, 0.3] s the time-averaged bottom probe (moving with the tank) must be within
+    0.5 % of rho0 (g + a) H and the first floor layer's wall pressure within 0.5 % of
+    rho0 (g + a) (H + dx/2). Measured: 0.08 % and 0.1 %; with a_w left out of the
+    extrapolation they are 0.7 % and 0.8 % off, so the test sees the term."""
+    dx, H, W, acc = 0.02, 0.2, 0.2, 0.5 * 9.81
+    cfg = sphfsi.SPHConfig(dim=2, dx=dx, c0=20.0)
+    fl = sphfsi.lattice_box([0, 0], [W, H], dx)
+    rho = sphfsi.hydrostatic_density(H - fl[:, 1], rho0=1000.0, c0=20.0, g=9.81 + acc)
+    sim = sphfsi.Simulation(cfg, fl, density=rho, velocity=np.zeros_like(fl))
+    x0 = sphfsi.box_walls([0, 0], [W, 1.5 * H], dx, cfg.wall_layers)
+
+    def law(t):
+        x = x0.copy()
+        x[:, 1] += 0.5 * acc * t * t
+        v = np.zeros_like(x0)
+        v[:, 1] = acc * t
+        a = np.zeros_like(x0)
+        a[:, 1] = acc
+        return x, v, a
+
+    if kind == "prescribed":
+        sim.add_wall("tank", x0, kind="prescribed", motion=law)
+    else:
+        sim.add_wall("tank", x0, kind="driven", acceleration=law(0.0)[2])
+    samples = []
+    wall_samples = []
+    first = np.where((np.abs(x0[:, 1] + dx / 2) < 1e-9) & (x0[:, 0] > 0) & (x0[:, 0] < W))[0]
+    while sim.t < 0.3:
+        dt = sim.stable_dt()
+        if kind == "driven":
+            sim.set_wall_state("tank", *law(sim.t + dt))
+        sim.step(dt)
+        if sim.t >= 0.1:
+            floor = 0.5 * acc * sim.t**2
+            samples.append(sphfsi.pressure_at(sim, [[0.5 * W, floor]],
+                                              frame_acceleration=[0.0, acc])[0])
+            wall_samples.append(sim.wall_pressure("tank")[first].mean())
+    p_ref = 1000.0 * (9.81 + acc) * H
+    assert abs(np.mean(samples) / p_ref - 1) < 0.005
+    assert abs(np.mean(wall_samples) / (1000.0 * (9.81 + acc) * (H + dx / 2)) - 1) < 0.005
+    # the water moves with the tank: no particle below the floor
+    assert np.all(sim.fluid.x[:, 1] > 0.5 * acc * sim.t**2)
