@@ -40,17 +40,25 @@ def main(argv: list[str] | None = None) -> int:
 
     with tempfile.TemporaryDirectory() as tmp:
         t0 = time.perf_counter()
-        s = run_case("elastic-gate", {"dx": args.dx, "t_end": args.t_end, "output_every": 0.0,
-                                      "scheme": args.scheme}, pathlib.Path(tmp) / "run",
-                     progress=sys.stderr.isatty(), plot=False)
+        s = run_case(
+            "elastic-gate",
+            {"dx": args.dx, "t_end": args.t_end, "output_every": 0.0, "scheme": args.scheme},
+            pathlib.Path(tmp) / "run",
+            progress=sys.stderr.isatty(),
+            plot=False,
+        )
         wall = time.perf_counter() - t0
     c = s["metrics"]["coupling"]
     split = {k: c[f"time_{k}_s"] for k in ("fluid", "solid", "mapping", "scheme")}
     total = sum(split.values())
     result = {
         "benchmark": "elastic-gate",
-        "machine": {"cpus": os.cpu_count(), "python": platform.python_version(),
-                    "numba_threads": args.threads, "load_avg_1min_at_end": os.getloadavg()[0]},
+        "machine": {
+            "cpus": os.cpu_count(),
+            "python": platform.python_version(),
+            "numba_threads": args.threads,
+            "load_avg_1min_at_end": os.getloadavg()[0],
+        },
         "dx_m": args.dx,
         "t_end_s": args.t_end,
         "scheme": args.scheme,
@@ -70,7 +78,9 @@ def main(argv: list[str] | None = None) -> int:
     out = pathlib.Path(args.out)
     out.parent.mkdir(parents=True, exist_ok=True)
     out.write_text(json.dumps(result, indent=2) + "\n")
-    print(json.dumps({k: result[k] for k in ("wall_time_s", "split_fraction", "windows")}, indent=2))
+    print(
+        json.dumps({k: result[k] for k in ("wall_time_s", "split_fraction", "windows")}, indent=2)
+    )
     return 0
 
 

@@ -42,10 +42,17 @@ def _setup_logging(verbose: bool) -> None:
     if mpi_rank() != 0:
         level = logging.WARNING
     # Our packages log at INFO; third-party libraries (FFCx's compiler chatter) at WARNING.
-    logging.basicConfig(level=logging.WARNING, format="%(asctime)s %(levelname)s %(name)s: %(message)s",
-                        datefmt="%H:%M:%S")
+    logging.basicConfig(
+        level=logging.WARNING,
+        format="%(asctime)s %(levelname)s %(name)s: %(message)s",
+        datefmt="%H:%M:%S",
+    )
     for name in ("sphfsi", "structures", "coupling", "cases"):
         logging.getLogger(name).setLevel(level)
+    # setuptools (used by FFCx to compile forms) raises the root logger to INFO when it
+    # builds an extension; keep its chatter out of our output.
+    for h in logging.getLogger().handlers:
+        h.addFilter(lambda r: r.name != "root" or r.levelno >= logging.WARNING)
 
 
 def _cmd_cases(args: argparse.Namespace) -> int:
@@ -66,7 +73,10 @@ def _cmd_params(args: argparse.Namespace) -> int:
     rows = describe(case.parameters)
     print(f"{case.name}: {case.summary}")
     for r in rows:
-        print(f"  {r['name']:<20} = {r['default']!s:<14} [{r['unit']}]  {r['doc']}" + (f"  ({r['allowed']})" if r["allowed"] else ""))
+        print(
+            f"  {r['name']:<20} = {r['default']!s:<14} [{r['unit']}]  {r['doc']}"
+            + (f"  ({r['allowed']})" if r["allowed"] else "")
+        )
     return 0
 
 
@@ -101,8 +111,13 @@ def _cmd_run(args: argparse.Namespace) -> int:
 def _cmd_validate(args: argparse.Namespace) -> int:
     from coupling.validate import validate
 
-    ok = validate(args.cases or None, smoke=args.smoke, report=Path(args.report), out_root=Path(args.out),
-                  variants=not args.no_variants)
+    ok = validate(
+        args.cases or None,
+        smoke=args.smoke,
+        report=Path(args.report),
+        out_root=Path(args.out),
+        variants=not args.no_variants,
+    )
     return 0 if ok or not args.strict else 1
 
 
@@ -120,7 +135,9 @@ def _build_parser() -> argparse.ArgumentParser:
 
     s = sub.add_parser("run", help="run a case")
     s.add_argument("case")
-    s.add_argument("--set", action="append", metavar="NAME=VALUE", help="override a parameter (repeatable)")
+    s.add_argument(
+        "--set", action="append", metavar="NAME=VALUE", help="override a parameter (repeatable)"
+    )
     s.add_argument("--out", default=None, help="run directory (default runs/CASE)")
     s.add_argument("--smoke", action="store_true", help="use the case's coarse CI-size preset")
     s.add_argument("--no-progress", action="store_true", help="no progress bar / log lines")
@@ -129,11 +146,15 @@ def _build_parser() -> argparse.ArgumentParser:
 
     s = sub.add_parser("validate", help="run the validation suite and write the report")
     s.add_argument("cases", nargs="*")
-    s.add_argument("--smoke", action="store_true", help="coarse presets (quick check of the machinery)")
+    s.add_argument(
+        "--smoke", action="store_true", help="coarse presets (quick check of the machinery)"
+    )
     s.add_argument("--report", default="docs/validation.md")
     s.add_argument("--out", default="runs/validation")
     s.add_argument("--strict", action="store_true", help="exit 1 when a check fails")
-    s.add_argument("--no-variants", action="store_true", help="skip the cases' variants (scheme comparison)")
+    s.add_argument(
+        "--no-variants", action="store_true", help="skip the cases' variants (scheme comparison)"
+    )
     s.set_defaults(func=_cmd_validate)
     return p
 

@@ -46,8 +46,11 @@ class CouplingParameters:
         "iqn-ils", "-", "acceleration of the implicit schemes", choices=ACCELERATION_NAMES
     )
     window: float | None = param(
-        None, "s", "coupling window; derived from the fluid's stable step when none",
-        positive=True, optional=True,
+        None,
+        "s",
+        "coupling window; derived from the fluid's stable step when none",
+        positive=True,
+        optional=True,
     )
     fluid_substeps: int = param(1, "-", "minimum SPH substeps per window", bounds=(1, 10000))
     solid_substeps: int = param(1, "-", "minimum solid substeps per window", bounds=(1, 10000))
@@ -57,9 +60,14 @@ class CouplingParameters:
     convergence_limit: float = param(
         1e-3, "-", "tolerance of the convergence measure", bounds=(1e-14, 1.0)
     )
-    max_iterations: int = param(30, "-", "coupling iterations per window before accepting", bounds=(1, 1000))
+    max_iterations: int = param(
+        30, "-", "coupling iterations per window before accepting", bounds=(1, 1000)
+    )
     wall_acceleration: bool = param(
-        True, "-", "pass the solid's acceleration to the fluid's Adami wall pressure", choices=(True, False)
+        True,
+        "-",
+        "pass the solid's acceleration to the fluid's Adami wall pressure",
+        choices=(True, False),
     )
     omega0: float = param(
         0.5, "-", "(initial) relaxation factor of constant/aitken/iqn-ils", bounds=(1e-6, 1.0)

@@ -118,7 +118,9 @@ def _check(f: dataclasses.Field, value: Any) -> None:
     unit_s = f" {unit}" if unit and unit != "-" else ""
     if m.get("choices") is not None and value not in m["choices"]:
         allowed = ", ".join(repr(c) for c in m["choices"])
-        raise ParameterError(f"parameter '{f.name}' = {value!r} is not allowed; choose one of {allowed}")
+        raise ParameterError(
+            f"parameter '{f.name}' = {value!r} is not allowed; choose one of {allowed}"
+        )
     if isinstance(value, int | float) and not isinstance(value, bool):
         if not math.isfinite(value):
             raise ParameterError(f"parameter '{f.name}' = {value} must be finite")

@@ -86,7 +86,9 @@ class Check:
         }
 
 
-def check(name: str, value: float, limit: float, op: str = "<=", unit: str = "-", note: str = "") -> Check:
+def check(
+    name: str, value: float, limit: float, op: str = "<=", unit: str = "-", note: str = ""
+) -> Check:
     """Shorthand for :class:`Check`; ``op`` is ``"<="`` or ``">="``."""
     if op not in ("<=", ">="):
         raise ValueError(f"check op must be '<=' or '>=', got {op!r}")
@@ -225,7 +227,11 @@ def run_case(
         "n_fluid_particles": int(result.get("n_fluid_particles", 0)),
         "n_wall_particles": int(result.get("n_wall_particles", 0)),
         "particle_steps_per_s": (n_part * n_steps / wall) if wall > 0 else 0.0,
-        **{k: v for k, v in result.items() if k not in ("checks", "n_steps", "n_fluid_particles", "n_wall_particles")},
+        **{
+            k: v
+            for k, v in result.items()
+            if k not in ("checks", "n_steps", "n_fluid_particles", "n_wall_particles")
+        },
         "checks": checks,
         "all_checks_passed": all(c["passed"] for c in checks),
         "parameters": as_dict(params),

@@ -135,7 +135,9 @@ class Progress:
     every ``log_every_s`` seconds of wall time (default 10 s).
     """
 
-    def __init__(self, t_end: float, *, enabled: bool = True, stream=None, log_every_s: float = 10.0):
+    def __init__(
+        self, t_end: float, *, enabled: bool = True, stream=None, log_every_s: float = 10.0
+    ):
         self.t_end = float(t_end)
         self.stream = stream if stream is not None else sys.stderr
         self.enabled = enabled

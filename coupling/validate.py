@@ -47,8 +47,15 @@ def validate(
             for vname, over in cases[n].variants.items():
                 log.info("validate: %s, variant %s", n, vname)
                 try:
-                    vs = run_case(n, dict(over), out_root / f"{n}--{vname}", smoke=smoke,
-                                  validation=not smoke, progress=True, plot=False)
+                    vs = run_case(
+                        n,
+                        dict(over),
+                        out_root / f"{n}--{vname}",
+                        smoke=smoke,
+                        validation=not smoke,
+                        progress=True,
+                        plot=False,
+                    )
                 except (FloatingPointError, RuntimeError) as e:  # a scheme that diverges
                     vs = {"failed": f"{type(e).__name__}: {e}"}
                 s["variants"][vname] = vs
@@ -57,12 +64,42 @@ def validate(
     return all(s["all_checks_passed"] for s in summaries)
 
 
+def _store(summaries: list[dict], data_dir: Path, fig_dir: Path) -> list[dict]:
+    """Keep each case's latest summary (and plots) beside the report; return all stored.
+
+    Validation runs are long: storing per case lets ``sphfsi validate CASE`` refresh one
+    case's section while the report keeps the others' last measured results.
+    """
+    import json
+
+    data_dir.mkdir(parents=True, exist_ok=True)
+    for s in summaries:
+        s = dict(s)
+        plots = []
+        for p in s.get("plots", []):
+            p = Path(p)
+            if p.exists():
+                dest = fig_dir / f"{s['case']}_{p.name}"
+                shutil.copyfile(p, dest)
+                plots.append(str(dest))
+        s["plots"] = plots
+        s["validated_on"] = time.strftime("%Y-%m-%d %H:%M")
+        (data_dir / f"{s['case']}.json").write_text(json.dumps(s, indent=1, default=str) + "\n")
+    return [json.loads(f.read_text()) for f in sorted(data_dir.glob("*.json"))]
+
+
 def write_report(summaries: list[dict], report: Path, *, smoke: bool = False) -> None:
-    """Write the Markdown validation report for ``summaries`` (from :func:`run_case`)."""
+    """Write the Markdown validation report for ``summaries`` (from :func:`run_case`).
+
+    Smoke runs (a check of the machinery) write only the given summaries; full runs are
+    stored in ``<report dir>/validation_data/`` and the report lists every stored case.
+    """
     report = Path(report)
     report.parent.mkdir(parents=True, exist_ok=True)
     fig_dir = report.parent / "validation_figures"
     fig_dir.mkdir(exist_ok=True)
+    if not smoke:
+        summaries = _store(summaries, report.parent / "validation_data", fig_dir)
     v = versions()
     lines = [
         "# Validation report",
@@ -82,6 +119,8 @@ def write_report(summaries: list[dict], report: Path, *, smoke: bool = False) ->
         )
     for s in summaries:
         lines += ["", f"## {s['case']}", ""]
+        if s.get("validated_on"):
+            lines += [f"Run {s['validated_on']}, wall time {s['wall_time_s']:.1f} s.", ""]
         params = ", ".join(f"{k}={val}" for k, val in s["parameters"].items())
         lines += [f"Parameters: {params}", ""]
         lines += ["| metric | value | limit | result | note |", "|---|---|---|---|---|"]
@@ -95,8 +134,9 @@ def write_report(summaries: list[dict], report: Path, *, smoke: bool = False) ->
         for p in s.get("plots", []):
             p = Path(p)
             if p.exists():
-                dest = fig_dir / f"{s['case']}_{p.name}"
-                shutil.copyfile(p, dest)
+                dest = fig_dir / (p.name if p.parent == fig_dir else f"{s['case']}_{p.name}")
+                if p != dest:
+                    shutil.copyfile(p, dest)
                 lines += ["", f"![{s['case']} {p.stem}]({fig_dir.name}/{dest.name})"]
     report.write_text("\n".join(lines) + "\n")
     log.info("validation report written to %s", report)
@@ -113,19 +153,35 @@ def _variant_table(s: dict) -> list[str]:
     from coupling.registry import get_case
 
     names = get_case(s["case"]).variant_metrics
-    head = ["variant", "wall time (s)", "windows", "iterations/window", "energy mismatch (rel)",
-            *names]
-    lines = ["", "Variants (each the run above with the overrides its name says; see the case's "
-             "`variants`):", "", "| " + " | ".join(head) + " |",
-             "|" + "---|" * len(head)]
+    head = [
+        "variant",
+        "wall time (s)",
+        "windows",
+        "iterations/window",
+        "energy mismatch (rel)",
+        *names,
+    ]
+    lines = [
+        "",
+        "Variants (each the run above with the overrides its name says; see the case's "
+        "`variants`):",
+        "",
+        "| " + " | ".join(head) + " |",
+        "|" + "---|" * len(head),
+    ]
     for vname, vs in s["variants"].items():
         if "failed" in vs:
             lines.append(f"| {vname} | diverged: {vs['failed'][:80]} |" + " |" * (len(head) - 2))
             continue
         m = vs.get("metrics", {})
         c = m.get("coupling", {})
-        row = [vname, _fmt(vs["wall_time_s"]), _fmt(c.get("windows", "")),
-               _fmt(c.get("iterations_mean", "")), _fmt(c.get("mismatch_rel", "")),
-               *(_fmt(m.get(k, "")) for k in names)]
+        row = [
+            vname,
+            _fmt(vs["wall_time_s"]),
+            _fmt(c.get("windows", "")),
+            _fmt(c.get("iterations_mean", "")),
+            _fmt(c.get("mismatch_rel", "")),
+            *(_fmt(m.get(k, "")) for k in names),
+        ]
         lines.append("| " + " | ".join(row) + " |")
     return lines

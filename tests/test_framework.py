@@ -20,7 +20,9 @@ class P:
     nu: float = param(0.3, "-", "Poisson ratio", bounds=(0.0, 0.4999))
     n: int = param(3, "-", "count", bounds=(1, None))
     scheme: str = param("explicit", "-", "scheme", choices=("explicit", "serial-implicit"))
-    window: float | None = param(None, "s", "window, derived when omitted", optional=True, positive=True)
+    window: float | None = param(
+        None, "s", "window, derived when omitted", optional=True, positive=True
+    )
 
     def validate(self):
         if self.dx > self.t_end:  # an arbitrary cross-field rule for the test
@@ -91,8 +93,13 @@ def _run(p, out):
         ts.write(t, 2 * t)
         prog.update(t, p.dx, n)
     prog.close()
-    return {"n_steps": n, "n_fluid_particles": 10, "n_wall_particles": 5,
-            "metrics": {"y_end": 2 * t}, "checks": [check("y_end_err", abs(2 * t - 2 * p.t_end), 1e-9)]}
+    return {
+        "n_steps": n,
+        "n_fluid_particles": 10,
+        "n_wall_particles": 5,
+        "metrics": {"y_end": 2 * t},
+        "checks": [check("y_end_err", abs(2 * t - 2 * p.t_end), 1e-9)],
+    }
 
 
 def _plot(run_dir):
@@ -101,8 +108,15 @@ def _plot(run_dir):
     return [p]
 
 
-FAKE = Case(name="fake-case", summary="a fake case for the framework tests", parameters=P,
-            run=_run, plot=_plot, smoke={"t_end": 0.05}, validation={"dx": 0.005})
+FAKE = Case(
+    name="fake-case",
+    summary="a fake case for the framework tests",
+    parameters=P,
+    run=_run,
+    plot=_plot,
+    smoke={"t_end": 0.05},
+    validation={"dx": 0.005},
+)
 
 
 @pytest.fixture
@@ -115,7 +129,13 @@ def test_run_case_writes_config_summary_and_timeseries(tmp_path, fake_registry):
     s = run_case("fake-case", {"dx": "0.01"}, tmp_path / "r", smoke=True)
     assert s["n_steps"] == 5 and s["all_checks_passed"]
     summary = json.loads((tmp_path / "r" / "summary.json").read_text())
-    for key in ("wall_time_s", "n_steps", "n_fluid_particles", "n_wall_particles", "particle_steps_per_s"):
+    for key in (
+        "wall_time_s",
+        "n_steps",
+        "n_fluid_particles",
+        "n_wall_particles",
+        "particle_steps_per_s",
+    ):
         assert key in summary
     assert summary["plots"][0].endswith("fig.png")
     cfg = json.loads((tmp_path / "r" / "config.json").read_text())

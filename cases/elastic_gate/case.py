@@ -21,7 +21,6 @@ Sequence: Parameters → Geometry → Fluid → Structure → Coupling → Run �
 from __future__ import annotations
 
 import logging
-import math
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -42,24 +41,35 @@ class Parameters(CouplingParameters):
     """Elastic gate; defaults are the experiment's (SI units)."""
 
     scheme: str = param(
-        "serial-implicit", "-",
+        "serial-implicit",
+        "-",
         "coupling scheme (explicit staggering is unstable here: strong added mass)",
         choices=("explicit", "serial-implicit", "parallel-implicit"),
     )
     solid_substeps: int = param(
-        50, "-", "minimum solid substeps per window; large so that the SPH step sets the window",
+        50,
+        "-",
+        "minimum solid substeps per window; large so that the SPH step sets the window",
         bounds=(1, 10000),
     )
     wall_acceleration: bool = param(
-        False, "-", "pass the solid's acceleration to the Adami wall pressure (noisy with an explicit solid)",
+        False,
+        "-",
+        "pass the solid's acceleration to the Adami wall pressure (noisy with an explicit solid)",
         choices=(True, False),
     )
-    water_width: float = param(0.1, "m", "water column width (gate at x = water_width)", positive=True)
+    water_width: float = param(
+        0.1, "m", "water column width (gate at x = water_width)", positive=True
+    )
     water_height: float = param(0.14, "m", "initial water height", positive=True)
     gate_length: float = param(0.079, "m", "free length of the gate", positive=True)
     gate_thickness: float = param(0.005, "m", "gate thickness", positive=True)
-    gap: float = param(0.0, "m", "clearance between the gate's free end and the floor", bounds=(0.0, 0.01))
-    tank_length: float = param(0.5, "m", "floor length downstream of x = 0 (closed end)", positive=True)
+    gap: float = param(
+        0.0, "m", "clearance between the gate's free end and the floor", bounds=(0.0, 0.01)
+    )
+    tank_length: float = param(
+        0.5, "m", "floor length downstream of x = 0 (closed end)", positive=True
+    )
     E: float = param(12.0e6, "Pa", "rubber Young's modulus", bounds=(1e5, 1e9))
     nu: float = param(0.4, "-", "rubber Poisson ratio", bounds=(0.0, 0.499))
     rho_s: float = param(1100.0, "kg/m^3", "rubber density", positive=True)
@@ -67,30 +77,47 @@ class Parameters(CouplingParameters):
     g: float = param(9.81, "m/s^2", "gravity", bounds=(0.0, 100.0))
     dx: float = param(0.002, "m", "particle spacing (validation: 0.001)", positive=True)
     h_factor: float = param(
-        1.5, "-", "smoothing length h / dx (1.5: consistent lattice pressure gradient, docs/sph.md)",
+        1.5,
+        "-",
+        "smoothing length h / dx (1.5: consistent lattice pressure gradient, docs/sph.md)",
         bounds=(1.0, 3.0),
     )
-    c0: float = param(20.0, "m/s", "numerical sound speed (>= 10 sqrt(2 g H) = 16.6 m/s)", positive=True)
+    c0: float = param(
+        20.0, "m/s", "numerical sound speed (>= 10 sqrt(2 g H) = 16.6 m/s)", positive=True
+    )
     alpha: float = param(0.02, "-", "artificial viscosity coefficient", bounds=(0.0, 1.0))
-    density_diffusion: str = param("fourtakas", "-", "delta-SPH density diffusion",
-                                   choices=("molteni", "fourtakas", "none"))
-    mesh_size: float | None = param(None, "m", "solid element size; gate_thickness / 4 when none",
-                                    positive=True, optional=True)
+    density_diffusion: str = param(
+        "fourtakas", "-", "delta-SPH density diffusion", choices=("molteni", "fourtakas", "none")
+    )
+    mesh_size: float | None = param(
+        None, "m", "solid element size; gate_thickness / 4 when none", positive=True, optional=True
+    )
     degree: int = param(2, "-", "Lagrange degree of the solid", choices=(1, 2))
-    material: str = param("neo-hookean", "-", "solid material law", choices=("linear", "svk", "neo-hookean"))
-    solid_integrator: str = param("explicit", "-", "solid time integration",
-                                  choices=("explicit", "generalized-alpha"))
+    material: str = param(
+        "neo-hookean", "-", "solid material law", choices=("linear", "svk", "neo-hookean")
+    )
+    solid_integrator: str = param(
+        "explicit", "-", "solid time integration", choices=("explicit", "generalized-alpha")
+    )
     rho_inf: float = param(0.9, "-", "generalised-alpha spectral radius", bounds=(0.0, 1.0))
     t_end: float = param(0.4, "s", "simulated time", positive=True)
-    output_every: float = param(0.01, "s", "particle/solid field output interval (0: none)", bounds=(0.0, None))
+    output_every: float = param(
+        0.01, "s", "particle/solid field output interval (0: none)", bounds=(0.0, None)
+    )
 
     def validate(self) -> None:
         if self.dx > self.gate_thickness / 2:
-            raise ValueError(f"dx = {self.dx} m must be <= gate_thickness / 2 = {self.gate_thickness / 2} m")
+            raise ValueError(
+                f"dx = {self.dx} m must be <= gate_thickness / 2 = {self.gate_thickness / 2} m"
+            )
         if self.gate_length >= self.water_height:
-            raise ValueError("gate_length must be < water_height (the gate is clamped below the surface)")
+            raise ValueError(
+                "gate_length must be < water_height (the gate is clamped below the surface)"
+            )
         if self.tank_length < self.water_width + self.gate_thickness + 10 * self.dx:
-            raise ValueError(f"tank_length = {self.tank_length} m leaves no room downstream of the gate")
+            raise ValueError(
+                f"tank_length = {self.tank_length} m leaves no room downstream of the gate"
+            )
         if self.mesh_size is not None and self.mesh_size > self.gate_thickness:
             raise ValueError(f"mesh_size = {self.mesh_size} m must be <= gate_thickness")
 
@@ -120,13 +147,26 @@ def run(p: Parameters, out) -> dict:
     from sphfsi.geometry import hydrostatic_density
     from sphfsi.io import ParticleWriter
     from structures import (
-        CentralDifference, Clamped, GeneralizedAlpha, PointEvaluator, Solid, materials, meshes,
+        CentralDifference,
+        Clamped,
+        GeneralizedAlpha,
+        PointEvaluator,
+        Solid,
+        materials,
+        meshes,
     )
     from structures.output import XDMFWriter
 
-    cfg = sphfsi.SPHConfig(dim=2, dx=p.dx, c0=p.c0, rho0=p.rho, h_factor=p.h_factor,
-                           gravity=(0.0, -p.g), alpha=p.alpha,
-                           density_diffusion=p.density_diffusion)
+    cfg = sphfsi.SPHConfig(
+        dim=2,
+        dx=p.dx,
+        c0=p.c0,
+        rho0=p.rho,
+        h_factor=p.h_factor,
+        gravity=(0.0, -p.g),
+        alpha=p.alpha,
+        density_diffusion=p.density_diffusion,
+    )
     geo = geometry(p, cfg.wall_layers)
     rho = hydrostatic_density(p.water_height - geo["fluid"][:, 1], rho0=p.rho, c0=p.c0, g=p.g)
     sim = sphfsi.Simulation(cfg, geo["fluid"], density=rho)
@@ -134,14 +174,31 @@ def run(p: Parameters, out) -> dict:
     sim.add_wall("gate", geo["gate"], kind="driven")
 
     mesh_size = p.mesh_size if p.mesh_size is not None else p.gate_thickness / 4
-    sm = meshes.elastic_gate(p.gate_length, p.gate_thickness, mesh_size,
-                             origin=(p.water_width, p.gap), cell="quadrilateral")
-    make = {"linear": materials.linear_elastic, "svk": materials.st_venant_kirchhoff,
-            "neo-hookean": materials.neo_hookean}[p.material]
-    integrator = (CentralDifference() if p.solid_integrator == "explicit"
-                  else GeneralizedAlpha(rho_inf=p.rho_inf))
-    solid = Solid(sm, make(p.rho_s, p.E, p.nu), degree=p.degree, integrator=integrator,
-                  bcs=[Clamped("clamped")], gravity=(0.0, -p.g))
+    sm = meshes.elastic_gate(
+        p.gate_length,
+        p.gate_thickness,
+        mesh_size,
+        origin=(p.water_width, p.gap),
+        cell="quadrilateral",
+    )
+    make = {
+        "linear": materials.linear_elastic,
+        "svk": materials.st_venant_kirchhoff,
+        "neo-hookean": materials.neo_hookean,
+    }[p.material]
+    integrator = (
+        CentralDifference()
+        if p.solid_integrator == "explicit"
+        else GeneralizedAlpha(rho_inf=p.rho_inf)
+    )
+    solid = Solid(
+        sm,
+        make(p.rho_s, p.E, p.nu),
+        degree=p.degree,
+        integrator=integrator,
+        bcs=[Clamped("clamped")],
+        gravity=(0.0, -p.g),
+    )
     ev = PointEvaluator(solid, geo["gate"])
     tip = PointEvaluator(solid, sm.points["tip"][None, :])
 
@@ -150,7 +207,9 @@ def run(p: Parameters, out) -> dict:
     prog = out.progress(p.t_end)
     writers = []
     if p.output_every > 0:
-        pw = ParticleWriter(out.file("particles"), every=p.output_every, walls=True, enabled=out.is_root)
+        pw = ParticleWriter(
+            out.file("particles"), every=p.output_every, walls=True, enabled=out.is_root
+        )
         sx = XDMFWriter(solid, out.file("solid.xdmf"))
         writers = [pw, sx]
         pw.maybe_write(sim)
@@ -162,7 +221,9 @@ def run(p: Parameters, out) -> dict:
         u = tip.point_displacement()[0]
         f = coupled.fluid.read_data("Force").sum(axis=0)
         ts.write(r.t_s, u[0], u[1], f[0], f[1])
-        prog.update(r.t_s, r.dt_s, sim.n_steps, f"tip = ({u[0]:.4f}, {u[1]:.4f}) m it = {r.iterations}")
+        prog.update(
+            r.t_s, r.dt_s, sim.n_steps, f"tip = ({u[0]:.4f}, {u[1]:.4f}) m it = {r.iterations}"
+        )
         if not np.all(np.isfinite(u)):
             raise FloatingPointError(f"gate tip displacement became {u} at t = {r.t_s} s")
         if writers:
@@ -187,10 +248,18 @@ def run(p: Parameters, out) -> dict:
         checks = [
             check("peak_dx_rel_err", metrics["peak_dx_rel_err"], 0.10, note="vs experiment"),
             check("peak_dx_time_err_s", metrics["peak_dx_time_err_s"], 0.03, unit="s"),
-            check("rms_dx_over_peak", metrics["rms_dx_over_peak"], 0.12,
-                  note="published SPH-FEM/ISPH: 0.18-0.23"),
-            check("rms_dy_over_peak", metrics["rms_dy_over_peak"], 0.20,
-                  note="published SPH-FEM/ISPH: 0.27-0.33"),
+            check(
+                "rms_dx_over_peak",
+                metrics["rms_dx_over_peak"],
+                0.12,
+                note="published SPH-FEM/ISPH: 0.18-0.23",
+            ),
+            check(
+                "rms_dy_over_peak",
+                metrics["rms_dy_over_peak"],
+                0.20,
+                note="published SPH-FEM/ISPH: 0.27-0.33",
+            ),
         ]
     return {
         "n_steps": sim.n_steps,
@@ -214,7 +283,10 @@ def compare(timeseries: Path, t_end: float) -> dict[str, float]:
     """
     ts = np.genfromtxt(timeseries, delimiter=",", names=True)
     out: dict[str, float] = {}
-    for comp, fname in (("dx", "antoci2007_exp_gate_tip_x.csv"), ("dy", "antoci2007_exp_gate_tip_y.csv")):
+    for comp, fname in (
+        ("dx", "antoci2007_exp_gate_tip_x.csv"),
+        ("dy", "antoci2007_exp_gate_tip_y.csv"),
+    ):
         full = _ref(fname)
         peak = float(np.max(full[:, 1]))  # the experiment's peak over 0-0.4 s
         ref = full[full[:, 0] <= ts["t_s"][-1] + 1e-9]
@@ -269,7 +341,9 @@ CASE = Case(
     smoke={"dx": 0.002, "t_end": 0.01, "output_every": 0.0, "tank_length": 0.3},
     validation={"dx": 0.001},
     # through the peak (0.15 s) at dx = 2 mm: a scheme comparison, not the validation
-    variants={k: {**v, "dx": 0.002, "t_end": 0.15, "output_every": 0.0}
-              for k, v in SCHEME_VARIANTS.items()},
+    variants={
+        k: {**v, "dx": 0.002, "t_end": 0.15, "output_every": 0.0}
+        for k, v in SCHEME_VARIANTS.items()
+    },
     variant_metrics=("peak_dx_m", "peak_dx_time_s", "rms_dx_over_peak"),
 )

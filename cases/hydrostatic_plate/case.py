@@ -40,7 +40,9 @@ class Parameters(CouplingParameters):
     """Hydrostatic plate; defaults are the benchmark's."""
 
     scheme: str = param(
-        "serial-implicit", "-", "coupling scheme (explicit staggering is unstable here: added mass)",
+        "serial-implicit",
+        "-",
+        "coupling scheme (explicit staggering is unstable here: added mass)",
         choices=("explicit", "serial-implicit", "parallel-implicit"),
     )
     H: float = param(2.0, "m", "water column height", positive=True)
@@ -53,7 +55,9 @@ class Parameters(CouplingParameters):
     g: float = param(9.81, "m/s^2", "gravity", bounds=(0.0, 100.0))
     dx: float = param(0.02, "m", "particle spacing", positive=True)
     h_factor: float = param(
-        1.5, "-", "smoothing length h / dx (1.5: consistent lattice pressure gradient, docs/sph.md)",
+        1.5,
+        "-",
+        "smoothing length h / dx (1.5: consistent lattice pressure gradient, docs/sph.md)",
         bounds=(1.0, 3.0),
     )
     c0: float | None = param(
@@ -66,11 +70,15 @@ class Parameters(CouplingParameters):
         None, "m", "solid element size; h_s / 4 when none", positive=True, optional=True
     )
     degree: int = param(2, "-", "Lagrange degree of the solid", choices=(1, 2))
-    material: str = param("linear", "-", "solid material law", choices=("linear", "svk", "neo-hookean"))
+    material: str = param(
+        "linear", "-", "solid material law", choices=("linear", "svk", "neo-hookean")
+    )
     rho_inf: float = param(1.0, "-", "generalised-alpha spectral radius", bounds=(0.0, 1.0))
     t_end: float = param(0.1, "s", "simulated time", positive=True)
     settle_periods: float = param(
-        1.0, "-", "settling of the water on the rigid plate before t = 0, in acoustic periods 4H/c0",
+        1.0,
+        "-",
+        "settling of the water on the rigid plate before t = 0, in acoustic periods 4H/c0",
         bounds=(0.0, 20.0),
     )
     average_from: float = param(
@@ -88,7 +96,9 @@ class Parameters(CouplingParameters):
                 f"particles, so dx <= {self.h_s / needed:g} m"
             )
         if self.dx > min(self.L, self.H) / 4:
-            raise ValueError(f"dx = {self.dx} m is too coarse for L = {self.L}, H = {self.H} m (need dx <= min(L, H)/4)")
+            raise ValueError(
+                f"dx = {self.dx} m is too coarse for L = {self.L}, H = {self.H} m (need dx <= min(L, H)/4)"
+            )
         if self.mesh_size is not None and self.mesh_size > self.h_s:
             raise ValueError(f"mesh_size = {self.mesh_size} m must not exceed h_s = {self.h_s} m")
 
@@ -120,8 +130,12 @@ def settle(sim, build, t_max: float):
             resets += 1
             sim = build(np.array(sim.fluid.x), np.array(sim.fluid.rho), np.array(sim.fluid.m))
             ke_max = 0.0
-    info = {"settle_time_s": t_settle, "settle_resets": resets,
-            "settle_ke_first_peak_J": ke_first or 0.0, "settle_ke_last_J": ke_max}
+    info = {
+        "settle_time_s": t_settle,
+        "settle_resets": resets,
+        "settle_ke_first_peak_J": ke_first or 0.0,
+        "settle_ke_last_J": ke_max,
+    }
     log.info("settled for %.3g s with %d velocity resets", t_settle, resets)
     return build(np.array(sim.fluid.x), np.array(sim.fluid.rho), np.array(sim.fluid.m)), info
 
@@ -161,8 +175,15 @@ def run(p: Parameters, out) -> dict:
     from structures import Clamped, GeneralizedAlpha, PointEvaluator, Solid, materials, meshes
 
     c0 = p.c0 if p.c0 is not None else 10.0 * math.sqrt(p.g * p.H)
-    cfg = sphfsi.SPHConfig(dim=2, dx=p.dx, c0=c0, rho0=p.rho, h_factor=p.h_factor,
-                           gravity=(0.0, -p.g), density_diffusion=p.density_diffusion)
+    cfg = sphfsi.SPHConfig(
+        dim=2,
+        dx=p.dx,
+        c0=c0,
+        rho0=p.rho,
+        h_factor=p.h_factor,
+        gravity=(0.0, -p.g),
+        density_diffusion=p.density_diffusion,
+    )
     fluid_x, walls_x, plate_x = geometry(p, cfg.wall_layers)
     rho = hydrostatic_density(p.H - fluid_x[:, 1], rho0=p.rho, c0=c0, g=p.g)
 
@@ -179,11 +200,20 @@ def run(p: Parameters, out) -> dict:
 
     mesh_size = p.mesh_size if p.mesh_size is not None else p.h_s / 4
     sm = meshes.clamped_plate(p.L, p.h_s, mesh_size, origin=(0.0, -p.h_s), cell="quadrilateral")
-    make = {"linear": materials.linear_elastic, "svk": materials.st_venant_kirchhoff,
-            "neo-hookean": materials.neo_hookean}[p.material]
+    make = {
+        "linear": materials.linear_elastic,
+        "svk": materials.st_venant_kirchhoff,
+        "neo-hookean": materials.neo_hookean,
+    }[p.material]
     mat = make(p.rho_s, p.E, p.nu)
-    solid = Solid(sm, mat, degree=p.degree, integrator=GeneralizedAlpha(rho_inf=p.rho_inf),
-                  bcs=[Clamped("clamped")], gravity=(0.0, -p.g))
+    solid = Solid(
+        sm,
+        mat,
+        degree=p.degree,
+        integrator=GeneralizedAlpha(rho_inf=p.rho_inf),
+        bcs=[Clamped("clamped")],
+        gravity=(0.0, -p.g),
+    )
     ev = PointEvaluator(solid, plate_x)
     mid = PointEvaluator(solid, np.array([[0.5 * p.L, -0.5 * p.h_s]]))
 
@@ -236,11 +266,19 @@ def run(p: Parameters, out) -> dict:
     }
     work = max(abs(csum.get("fluid_work_J", 0.0)), abs(csum.get("solid_work_J", 0.0)), 1e-300)
     checks = [
-        check("mean_deflection_rel_err_vs_timoshenko", metrics["rel_err_timoshenko"], 0.02,
-              note="EB + shear term; 2D FE static solution is 0.7 % from it"),
+        check(
+            "mean_deflection_rel_err_vs_timoshenko",
+            metrics["rel_err_timoshenko"],
+            0.02,
+            note="EB + shear term; 2D FE static solution is 0.7 % from it",
+        ),
         check("mean_deflection_rel_err_vs_static_fe", metrics["rel_err_static_fe"], 0.02),
-        check("interface_energy_mismatch_rel", abs(csum.get("mismatch_J", 0.0)) / work, 0.05,
-              note="abs(fluid work - solid work) / work"),
+        check(
+            "interface_energy_mismatch_rel",
+            abs(csum.get("mismatch_J", 0.0)) / work,
+            0.05,
+            note="abs(fluid work - solid work) / work",
+        ),
     ]
     return {
         "n_steps": sim.n_steps,
@@ -256,8 +294,14 @@ def _static_fe_deflection(p: Parameters, sm, mat) -> float:
     """Static mid-span deflection (m, positive down) of the solid alone under q."""
     from structures import Clamped, PointEvaluator, Solid, Traction
 
-    s = Solid(sm, mat, degree=p.degree, bcs=[Clamped("clamped")],
-              tractions=[Traction("top", (0.0, -p.rho * p.g * p.H))], gravity=(0.0, -p.g))
+    s = Solid(
+        sm,
+        mat,
+        degree=p.degree,
+        bcs=[Clamped("clamped")],
+        tractions=[Traction("top", (0.0, -p.rho * p.g * p.H))],
+        gravity=(0.0, -p.g),
+    )
     s.solve_static()
     ev = PointEvaluator(s, np.array([[0.5 * p.L, -0.5 * p.h_s]]))
     return -float(ev.point_displacement()[0, 1])
@@ -292,8 +336,11 @@ def plot(run_dir: Path) -> list[Path]:
 
     ts = np.genfromtxt(run_dir / "timeseries.csv", delimiter=",", names=True)
     m = json.loads((run_dir / "summary.json").read_text())["metrics"]
-    ng = np.genfromtxt(HERE / "reference" / "hydrostatic_plate_ng2020_sphvcpm_mid_deflection.csv",
-                       delimiter=",", skip_header=2)
+    ng = np.genfromtxt(
+        HERE / "reference" / "hydrostatic_plate_ng2020_sphvcpm_mid_deflection.csv",
+        delimiter=",",
+        skip_header=2,
+    )
     fig, ax = plt.subplots(figsize=(7, 4))
     ax.plot(ts["t_s"], ts["mid_deflection_m"] * 1e3, label="sphfsi (SPH–FEM)")
     ax.plot(ng[:, 0], ng[:, 1] * 1e-1, "--", lw=1, label="Ng et al. 2020, SPH-VCPM (NUM)")

@@ -43,7 +43,13 @@ def test_case_runs_at_smoke_size(name, tmp_path):
     s = run_case(name, {}, tmp_path / name, smoke=True, progress=False)
     d = tmp_path / name
     summary = json.loads((d / "summary.json").read_text())
-    for key in ("wall_time_s", "n_steps", "n_fluid_particles", "n_wall_particles", "particle_steps_per_s"):
+    for key in (
+        "wall_time_s",
+        "n_steps",
+        "n_fluid_particles",
+        "n_wall_particles",
+        "particle_steps_per_s",
+    ):
         assert key in summary, key
     assert s["n_steps"] > 0
     cfg = json.loads((d / "config.json").read_text())

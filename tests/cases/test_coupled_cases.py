@@ -15,7 +15,9 @@ def test_hydrostatic_plate_mean_deflection_matches_static_theory(tmp_path):
     deflection within 3 % of the dolfinx static solution and 4 % of EB + shear (measured
     2.3 % and 3.1 %). At the default dx = 0.02 m, H = 2 m, 0.1 s the case's own checks
     demand 2 % (measured 0.5 % and 0.2 %, docs/validation.md)."""
-    s = run_case("hydrostatic-plate", {"t_end": 0.04}, tmp_path, smoke=True, progress=False, plot=False)
+    s = run_case(
+        "hydrostatic-plate", {"t_end": 0.04}, tmp_path, smoke=True, progress=False, plot=False
+    )
     m = s["metrics"]
     assert m["rel_err_static_fe"] < 0.03
     assert m["rel_err_timoshenko"] < 0.04
@@ -31,8 +33,14 @@ def test_hydrostatic_plate_explicit_staggering_is_unstable(tmp_path):
     under 1 m of water diverges or leaves the static value far behind, where the implicit
     scheme (previous test) is within 2 %."""
     try:
-        s = run_case("hydrostatic-plate", {"scheme": "explicit", "t_end": 0.04}, tmp_path,
-                     smoke=True, progress=False, plot=False)
+        s = run_case(
+            "hydrostatic-plate",
+            {"scheme": "explicit", "t_end": 0.04},
+            tmp_path,
+            smoke=True,
+            progress=False,
+            plot=False,
+        )
     except FloatingPointError:
         return  # diverged: the expected outcome
     assert s["metrics"]["rel_err_static_fe"] > 0.05
@@ -53,8 +61,11 @@ def test_elastic_gate_early_opening_matches_published_simulations(tmp_path):
     t_exp = 0.043631951
     dx_sim = float(np.interp(t_exp, ts["t_s"], ts["tip_dx_m"]))
     published = []
-    for f in ("antoci_gate_yang2012_sphfem_x.csv", "antoci_gate_khayyer2018_isph_x.csv",
-              "antoci2007_sph_gate_tip_x.csv"):
+    for f in (
+        "antoci_gate_yang2012_sphfem_x.csv",
+        "antoci_gate_khayyer2018_isph_x.csv",
+        "antoci2007_sph_gate_tip_x.csv",
+    ):
         r = np.genfromtxt(REF / f, delimiter=",", skip_header=2)
         published.append(np.interp(t_exp, r[:, 0], r[:, 1]))
     assert dx_sim == pytest.approx(np.mean(published), rel=0.10)

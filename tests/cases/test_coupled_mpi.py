@@ -20,10 +20,26 @@ ROOT = Path(__file__).resolve().parents[2]
 
 
 def _run(nproc: int, out: Path) -> np.ndarray:
-    env = dict(os.environ, OMPI_ALLOW_RUN_AS_ROOT="1", OMPI_ALLOW_RUN_AS_ROOT_CONFIRM="1",
-               NUMBA_NUM_THREADS="1", OMP_NUM_THREADS="1")
-    cmd = [sys.executable, "-m", "coupling.cli", "run", "hydrostatic-plate", "--smoke",
-           "--set", "t_end=0.01", "--no-progress", "--out", str(out)]
+    env = dict(
+        os.environ,
+        OMPI_ALLOW_RUN_AS_ROOT="1",
+        OMPI_ALLOW_RUN_AS_ROOT_CONFIRM="1",
+        NUMBA_NUM_THREADS="1",
+        OMP_NUM_THREADS="1",
+    )
+    cmd = [
+        sys.executable,
+        "-m",
+        "coupling.cli",
+        "run",
+        "hydrostatic-plate",
+        "--smoke",
+        "--set",
+        "t_end=0.01",
+        "--no-progress",
+        "--out",
+        str(out),
+    ]
     if nproc > 1:
         cmd = ["mpirun", "-n", str(nproc), "--oversubscribe", *cmd]
     p = subprocess.run(cmd, capture_output=True, text=True, env=env, timeout=600, cwd=ROOT)

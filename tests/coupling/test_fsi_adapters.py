@@ -23,13 +23,21 @@ def setup():
     fluid = sphfsi.lattice_box([0.0, 0.0], [L, H], dx)
     rho = sphfsi.hydrostatic_density(H - fluid[:, 1], rho0=1000.0, c0=20.0)
     d = cfg.wall_layers * dx
-    walls = np.vstack([sphfsi.lattice_box([-d, -d], [0.0, H + 2 * dx], dx),
-                       sphfsi.lattice_box([L, -d], [L + d, H + 2 * dx], dx)])
+    walls = np.vstack(
+        [
+            sphfsi.lattice_box([-d, -d], [0.0, H + 2 * dx], dx),
+            sphfsi.lattice_box([L, -d], [L + d, H + 2 * dx], dx),
+        ]
+    )
     plate = sphfsi.lattice_box([0.0, -2 * dx], [L, 0.0], dx)
     sm = meshes.clamped_plate(L, hs, 0.0125, origin=(0.0, -hs), cell="quadrilateral")
     # A soft plate so that one window moves it visibly.
-    solid_args = dict(degree=2, integrator=GeneralizedAlpha(rho_inf=0.9), bcs=[Clamped("clamped")],
-                      gravity=(0.0, -9.81))
+    solid_args = dict(
+        degree=2,
+        integrator=GeneralizedAlpha(rho_inf=0.9),
+        bcs=[Clamped("clamped")],
+        gravity=(0.0, -9.81),
+    )
 
     def make():
         sim = sphfsi.Simulation(cfg, fluid, density=rho)
@@ -92,14 +100,20 @@ def test_participant_checkpoints_restore_exactly(setup):
 @pytest.mark.parametrize("scheme", ["explicit", "serial-implicit", "parallel-implicit"])
 def test_coupled_windows_conserve_interface_energy(setup, scheme, tmp_path):
     sim, solid, ev = setup()
-    p = resolve(CouplingParameters, {"scheme": scheme, "convergence_limit": "1e-6",
-                                     "wall_acceleration": "false"})
+    p = resolve(
+        CouplingParameters,
+        {"scheme": scheme, "convergence_limit": "1e-6", "wall_acceleration": "false"},
+    )
     cs = coupled_simulation(sim, "plate", solid, ev, p, tmp_path)
     summary = cs.run(10 * sim.stable_dt())
     cs.logs.close()
     assert summary["windows"] >= 5
-    assert (tmp_path / "iterations.csv").read_text().startswith("window,t_s,iterations,residual,omega")
-    assert (tmp_path / "energy.csv").read_text().startswith("t_s,fluid_work_J,solid_work_J,mismatch_J")
+    assert (
+        (tmp_path / "iterations.csv").read_text().startswith("window,t_s,iterations,residual,omega")
+    )
+    assert (
+        (tmp_path / "energy.csv").read_text().startswith("t_s,fluid_work_J,solid_work_J,mismatch_J")
+    )
     work = abs(summary["solid_work_J"])
     assert work > 0
     if scheme == "serial-implicit":
