@@ -33,26 +33,36 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--threads", type=int, default=2, help="numba threads")
     ap.add_argument("--scheme", default="serial-implicit")
     ap.add_argument("--out", default=str(ROOT / "bench" / "results" / "bench_elastic_gate.json"))
+    ap.add_argument(
+        "--from-run", default=None, help="take the figures from a finished run directory"
+    )
     args = ap.parse_args(argv)
     os.environ["NUMBA_NUM_THREADS"] = str(args.threads)
 
-    from coupling.registry import run_case
+    if args.from_run:
+        s = json.loads((pathlib.Path(args.from_run) / "summary.json").read_text())
+        wall = s["wall_time_s"]
+        args.dx, args.t_end = s["parameters"]["dx"], s["parameters"]["t_end"]
+        args.scheme = s["parameters"]["scheme"]
+    else:
+        from coupling.registry import run_case
 
-    with tempfile.TemporaryDirectory() as tmp:
-        t0 = time.perf_counter()
-        s = run_case(
-            "elastic-gate",
-            {"dx": args.dx, "t_end": args.t_end, "output_every": 0.0, "scheme": args.scheme},
-            pathlib.Path(tmp) / "run",
-            progress=sys.stderr.isatty(),
-            plot=False,
-        )
-        wall = time.perf_counter() - t0
+        with tempfile.TemporaryDirectory() as tmp:
+            t0 = time.perf_counter()
+            s = run_case(
+                "elastic-gate",
+                {"dx": args.dx, "t_end": args.t_end, "output_every": 0.0, "scheme": args.scheme},
+                pathlib.Path(tmp) / "run",
+                progress=sys.stderr.isatty(),
+                plot=False,
+            )
+            wall = time.perf_counter() - t0
     c = s["metrics"]["coupling"]
     split = {k: c[f"time_{k}_s"] for k in ("fluid", "solid", "mapping", "scheme")}
     total = sum(split.values())
     result = {
         "benchmark": "elastic-gate",
+        "source": args.from_run or "run by this script",
         "machine": {
             "cpus": os.cpu_count(),
             "python": platform.python_version(),

@@ -55,6 +55,20 @@ def _run(tag: str, overrides: dict) -> dict:
     }
 
 
+def _from_run_dir(tag: str, run_dir: pathlib.Path) -> dict:
+    """A row from a finished run directory (e.g. the one ``sphfsi validate`` left)."""
+    s = json.loads((run_dir / "summary.json").read_text())
+    m = s["metrics"]
+    keys = ("peak_dx_m", "peak_dx_time_s", "peak_dx_rel_err", "rms_dx_over_peak",
+            "peak_dy_m", "rms_dy_over_peak")
+    dst = RUNS / tag
+    dst.mkdir(parents=True, exist_ok=True)
+    shutil.copyfile(run_dir / "timeseries.csv", dst / "timeseries.csv")
+    return {"tag": tag, "overrides": {"dx": s["parameters"]["dx"]}, "wall_time_s": s["wall_time_s"],
+            "n_fluid_particles": s["n_fluid_particles"],
+            "iterations_mean": m["coupling"]["iterations_mean"], **{k: m.get(k) for k in keys}}
+
+
 def _plot(rows: list[dict], out: pathlib.Path) -> None:
     import matplotlib
 
@@ -84,8 +98,12 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--dx", type=float, nargs="+", default=[0.0025, 0.002, 0.001])
     ap.add_argument("--t-end", type=float, default=0.4)
     ap.add_argument("--skip-material", action="store_true")
+    ap.add_argument("--add-run", nargs=2, action="append", default=[], metavar=("TAG", "DIR"),
+                    help="add a finished run directory as a row (e.g. the validation run)")
     args = ap.parse_args(argv)
     rows = [_run(f"dx={dx * 1e3:g}mm", {"dx": dx, "t_end": args.t_end}) for dx in args.dx]
+    rows += [_from_run_dir(tag, pathlib.Path(d)) for tag, d in args.add_run]
+    rows.sort(key=lambda r: -r["overrides"]["dx"])
     mat = []
     if not args.skip_material:
         mat = [

@@ -25,9 +25,9 @@ from pathlib import Path
 import numpy as np
 
 import sphfsi
+from cases._sph_run import run_probed
 from coupling.params import param
 from coupling.registry import Case, check
-from sphfsi.io import ParticleWriter
 
 log = logging.getLogger(__name__)
 HERE = Path(__file__).parent
@@ -97,30 +97,14 @@ def _read_ref(name: str) -> np.ndarray:
 # 4. Run ---------------------------------------------------------------------------------
 def run(p: Parameters, out) -> dict:
     sim = build(p)
-    ts = out.timeseries(["t_s", "front_x_m", "column_h_m"])
-    prog = out.progress(p.t_end)
-    writer = (ParticleWriter(out.file("particles"), every=p.output_every, enabled=out.is_root)
-              if p.output_every > 0 else None)
-    rows = []
-    t_next = 0.0
     dx = p.spacing
-    while True:
-        if sim.t >= t_next - 1e-12:
-            row = (sim.t, sphfsi.surge_front(sim),
-                   sphfsi.water_height(sim, dx / 2, method="particles", band=dx))
-            ts.write(*row)
-            rows.append(row)
-            t_next += p.probe_every
-        if writer is not None:
-            writer.maybe_write(sim)
-        if sim.t >= p.t_end - 1e-12:
-            break
-        dt = sim.step(min(sim.stable_dt(), p.t_end - sim.t))
-        prog.update(sim.t, dt, sim.n_steps)
-    prog.close()
-    if writer is not None:
-        writer.close()
-    metrics = compare(np.array(rows), p)
+
+    def probe(s):
+        return (sphfsi.surge_front(s), sphfsi.water_height(s, dx / 2, method="particles", band=dx))
+
+    rows = run_probed(sim, out, t_end=p.t_end, probe_every=p.probe_every, probe=probe,
+                      columns=["t_s", "front_x_m", "column_h_m"], output_every=p.output_every)
+    metrics = compare(rows, p)
     metrics["c0_m_s"] = sim.config.c0
     checks = []
     if "front_rms_err" in metrics:

@@ -67,6 +67,9 @@ class Parameters(CouplingParameters):
     gap: float = param(
         0.0, "m", "clearance between the gate's free end and the floor", bounds=(0.0, 0.01)
     )
+    tank_height: float = param(
+        0.3, "m", "height of the tank walls (the jet runs up the far wall)", positive=True
+    )
     tank_length: float = param(
         0.5, "m", "floor length downstream of x = 0 (closed end)", positive=True
     )
@@ -110,6 +113,11 @@ class Parameters(CouplingParameters):
             raise ValueError(
                 f"dx = {self.dx} m must be <= gate_thickness / 2 = {self.gate_thickness / 2} m"
             )
+        if self.tank_height < self.water_height + 2 * self.dx:
+            raise ValueError(
+                f"tank_height = {self.tank_height} m must exceed water_height = "
+                f"{self.water_height} m by at least 2 dx"
+            )
         if self.gate_length >= self.water_height:
             raise ValueError(
                 "gate_length must be < water_height (the gate is clamped below the surface)"
@@ -131,7 +139,7 @@ def geometry(p: Parameters, n_layers: int) -> dict[str, np.ndarray]:
     x_g = p.water_width
     x_g1 = x_g + p.gate_thickness
     y_clamp = p.gap + p.gate_length
-    top = p.water_height + 4 * dx
+    top = p.tank_height
     fluid = lattice_box([0.0, 0.0], [x_g, p.water_height], dx)
     floor = lattice_box([-d, -d], [p.tank_length + d, 0.0], dx)
     left = lattice_box([-d, 0.0], [0.0, top], dx)

@@ -29,9 +29,9 @@ from pathlib import Path
 import numpy as np
 
 import sphfsi
+from cases._sph_run import run_probed
 from coupling.params import param
 from coupling.registry import Case, check
-from sphfsi.io import ParticleWriter
 
 log = logging.getLogger(__name__)
 HERE = Path(__file__).parent
@@ -99,31 +99,14 @@ def _ref(name: str) -> np.ndarray:
 def run(p: Parameters, out) -> dict:
     sim = build(p)
     cols = ["t_s"] + [f"p_s{k}_Pa" for k in range(1, 5)] + [f"h{k}_m" for k in range(1, 5)]
-    ts = out.timeseries(cols)
-    prog = out.progress(p.t_end)
-    writer = (ParticleWriter(out.file("particles"), every=p.output_every, enabled=out.is_root)
-              if p.output_every > 0 else None)
     sensors = np.array([[p.tank_length, y] for y in SENSOR_Y])
-    rows = []
-    t_next = 0.0
-    while True:
-        if sim.t >= t_next - 1e-12:
-            pr = sphfsi.pressure_at(sim, sensors)
-            hs = [sphfsi.water_height(sim, x) for x in GAUGE_X]
-            row = (sim.t, *pr, *hs)
-            ts.write(*row)
-            rows.append(row)
-            t_next += p.probe_every
-        if writer is not None:
-            writer.maybe_write(sim)
-        if sim.t >= p.t_end - 1e-12:
-            break
-        dt = sim.step(min(sim.stable_dt(), p.t_end - sim.t))
-        prog.update(sim.t, dt, sim.n_steps)
-    prog.close()
-    if writer is not None:
-        writer.close()
-    metrics = compare(np.array(rows), p)
+
+    def probe(s):
+        return (*sphfsi.pressure_at(s, sensors), *(sphfsi.water_height(s, x) for x in GAUGE_X))
+
+    rows = run_probed(sim, out, t_end=p.t_end, probe_every=p.probe_every, probe=probe,
+                      columns=cols, output_every=p.output_every)
+    metrics = compare(rows, p)
     metrics["c0_m_s"] = sim.config.c0
     checks = []
     if "p1_arrival_T_err" in metrics:
