@@ -63,7 +63,8 @@ def _from_run_dir(tag: str, run_dir: pathlib.Path) -> dict:
             "peak_dy_m", "rms_dy_over_peak")
     dst = RUNS / tag
     dst.mkdir(parents=True, exist_ok=True)
-    shutil.copyfile(run_dir / "timeseries.csv", dst / "timeseries.csv")
+    if (dst / "timeseries.csv").resolve() != (run_dir / "timeseries.csv").resolve():
+        shutil.copyfile(run_dir / "timeseries.csv", dst / "timeseries.csv")
     return {"tag": tag, "overrides": {"dx": s["parameters"]["dx"]}, "wall_time_s": s["wall_time_s"],
             "n_fluid_particles": s["n_fluid_particles"],
             "iterations_mean": m["coupling"]["iterations_mean"], **{k: m.get(k) for k in keys}}
@@ -95,17 +96,19 @@ def _plot(rows: list[dict], out: pathlib.Path) -> None:
 
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--dx", type=float, nargs="+", default=[0.0025, 0.002, 0.001])
+    ap.add_argument("--dx", type=float, nargs="*", default=[0.0025, 0.002, 0.001])
     ap.add_argument("--t-end", type=float, default=0.4)
     ap.add_argument("--skip-material", action="store_true")
     ap.add_argument("--add-run", nargs=2, action="append", default=[], metavar=("TAG", "DIR"),
                     help="add a finished run directory as a row (e.g. the validation run)")
+    ap.add_argument("--add-material-run", nargs=2, action="append", default=[],
+                    metavar=("TAG", "DIR"), help="a finished run with other material constants")
     args = ap.parse_args(argv)
     rows = [_run(f"dx={dx * 1e3:g}mm", {"dx": dx, "t_end": args.t_end}) for dx in args.dx]
     rows += [_from_run_dir(tag, pathlib.Path(d)) for tag, d in args.add_run]
     rows.sort(key=lambda r: -r["overrides"]["dx"])
-    mat = []
-    if not args.skip_material:
+    mat = [_from_run_dir(tag, pathlib.Path(d)) for tag, d in args.add_material_run]
+    if not args.skip_material and not mat:
         mat = [
             _run(
                 "dx=2mm E=10MPa nu=0.49", {"dx": 0.002, "t_end": args.t_end, "E": 10e6, "nu": 0.49}

@@ -46,11 +46,9 @@ class Parameters(CouplingParameters):
         "coupling scheme (explicit staggering is unstable here: strong added mass)",
         choices=("explicit", "serial-implicit", "parallel-implicit"),
     )
-    solid_substeps: int = param(
-        50,
-        "-",
-        "minimum solid substeps per window; large so that the SPH step sets the window",
-        bounds=(1, 10000),
+    convergence_limit: float = param(
+        1e-5, "-", "relative tolerance on the interface displacement (1e-3 leaves 12 % energy mismatch)",
+        bounds=(1e-14, 1.0),
     )
     wall_acceleration: bool = param(
         False,
@@ -347,7 +345,7 @@ CASE = Case(
     run=run,
     plot=plot,
     smoke={"dx": 0.002, "t_end": 0.01, "output_every": 0.0, "tank_length": 0.3},
-    validation={"dx": 0.001},
+    validation={"dx": 0.002},
     # through the peak (0.15 s) at dx = 2 mm: a scheme comparison, not the validation
     variants={
         k: {**v, "dx": 0.002, "t_end": 0.15, "output_every": 0.0}

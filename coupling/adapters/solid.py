@@ -63,8 +63,9 @@ class SolidParticipant:
         self.solid.set_nodal_forces(self.dofs, self._force)
 
     def max_time_step(self) -> float:
-        if getattr(self.solid, "is_explicit", False):
-            return float(self.solid.stable_dt())
+        # Solid.advance(dt) subcycles an explicit integrator itself, in equal steps no
+        # larger than its stable step, so the solid never limits the window; the scheme's
+        # solid_substeps remains available for forcing more.
         return math.inf
 
     def write_data(self, name: str, values: NDArray[np.float64]) -> None:
