@@ -101,6 +101,10 @@ class Parameters(CouplingParameters):
         "explicit", "-", "solid time integration", choices=("explicit", "generalized-alpha")
     )
     rho_inf: float = param(0.9, "-", "generalised-alpha spectral radius", bounds=(0.0, 1.0))
+    solid_safety: float = param(
+        0.5, "-", "explicit solid step / critical step at the initial stiffness "
+        "(the compressed rubber stiffens: 0.9 diverged at t = 0.31 s)", bounds=(0.05, 1.0),
+    )
     t_end: float = param(0.4, "s", "simulated time", positive=True)
     output_every: float = param(
         0.01, "s", "particle/solid field output interval (0: none)", bounds=(0.0, None)
@@ -193,7 +197,7 @@ def run(p: Parameters, out) -> dict:
         "neo-hookean": materials.neo_hookean,
     }[p.material]
     integrator = (
-        CentralDifference()
+        CentralDifference(safety=p.solid_safety)
         if p.solid_integrator == "explicit"
         else GeneralizedAlpha(rho_inf=p.rho_inf)
     )
