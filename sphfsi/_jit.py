@@ -15,6 +15,10 @@ environment variable, not a hunt through the package:
   (the test suite and the CLI would otherwise spend most of their time in LLVM).
 
 The number of threads is numba's (``NUMBA_NUM_THREADS`` or :func:`numba.set_num_threads`).
+Threading layer: OpenMP is preferred over numba's default choice unless
+``NUMBA_THREADING_LAYER`` is set. In a process that has also loaded dolfinx/PETSc (every
+coupled run), the default pick made 2-thread SPH steps 7x slower than 1 thread (a
+hydrostatic tank smoke run: 6.8 s against 0.9 s); with OpenMP, 0.9 s.
 All particle arrays are ``float64`` (:data:`FLOAT`), all indices ``int64`` (:data:`INT`).
 """
 
@@ -25,6 +29,11 @@ import os
 import numpy as np
 
 __all__ = ["FASTMATH", "PARALLEL", "JIT", "JIT_PARALLEL", "JIT_STRICT", "FLOAT", "INT"]
+
+if "NUMBA_THREADING_LAYER" not in os.environ:
+    import numba
+
+    numba.config.THREADING_LAYER = "omp"
 
 FASTMATH: bool = os.environ.get("SPHFSI_FASTMATH", "1") != "0"
 PARALLEL: bool = os.environ.get("SPHFSI_PARALLEL", "1") != "0"
