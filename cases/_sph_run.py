@@ -53,3 +53,18 @@ def run_probed(
         if writer is not None:
             writer.close()
     return np.array(rows)
+
+
+def read_run(out_dir):
+    """(pyplot, resolved parameters, timeseries record array) of a finished run directory:
+    what every case's ``plot`` starts from."""
+    import json
+
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    params = json.loads((out_dir / "config.json").read_text())["parameters"]
+    ts = np.genfromtxt(out_dir / "timeseries.csv", delimiter=",", names=True)
+    return plt, params, ts

@@ -25,7 +25,7 @@ from pathlib import Path
 import numpy as np
 
 import sphfsi
-from cases._sph_run import run_probed
+from cases._sph_run import read_run, run_probed
 from coupling.params import param
 from coupling.registry import Case, check
 
@@ -153,16 +153,8 @@ def compare(rows: np.ndarray, p: Parameters) -> dict:
 
 
 def plot(out_dir: Path) -> list[Path]:
-    import json
-
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    cfg = json.loads((out_dir / "config.json").read_text())["parameters"]
+    plt, cfg, d = read_run(out_dir)
     a, g, n2 = cfg["a"], cfg["g"], cfg["n2"]
-    d = np.genfromtxt(out_dir / "timeseries.csv", delimiter=",", names=True)
     fr = _read_ref("martin_moyce1952_surge_front_table.csv")
     f3 = _read_ref("martin_moyce1952_fig3_surge_a2.25in.csv")
     ch = _read_ref("martin_moyce1952_column_height_table.csv")

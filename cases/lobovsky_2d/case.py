@@ -29,7 +29,7 @@ from pathlib import Path
 import numpy as np
 
 import sphfsi
-from cases._sph_run import run_probed
+from cases._sph_run import read_run, run_probed
 from coupling.params import param
 from coupling.registry import Case, check
 
@@ -166,16 +166,8 @@ def compare(rows: np.ndarray, p: Parameters) -> dict:
 
 
 def plot(out_dir: Path) -> list[Path]:
-    import json
-
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    cfg = json.loads((out_dir / "config.json").read_text())["parameters"]
+    plt, cfg, d = read_run(out_dir)
     H, g, rho0 = cfg["H"], cfg["g"], cfg["rho0"]
-    d = np.genfromtxt(out_dir / "timeseries.csv", delimiter=",", names=True)
     T = d["t_s"] * math.sqrt(g / H)
     fig, ax = plt.subplots(2, 4, figsize=(16, 7))
     for k in range(1, 5):
